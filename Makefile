@@ -1,0 +1,33 @@
+# The project's commands. `make quickstart` on a fresh machine sets everything up and runs the main job.
+PY := .venv/bin/python
+export MUJOCO_GL ?= egl
+
+.PHONY: setup quickstart test lint format benchmark contact-sheets datasets
+
+setup:  ## apt GL packages, .venv (Python 3.12), editable install with dev extras
+	bash scripts/setup.sh
+
+quickstart: setup  ## set up, then run the main job on the shipped default
+	$(PY) -m lerobot_o2o.scripts.quickstart
+
+test:  ## the whole test suite (pytest exits non-zero when no test ran)
+	$(PY) -m pytest
+
+lint:
+	.venv/bin/ruff check . && .venv/bin/ruff format --check .
+
+format:
+	.venv/bin/ruff format . && .venv/bin/ruff check --fix .
+
+datasets:  ## re-record the shipped datasets (10 episodes per task, expert and non-expert)
+	for task in reach push pick_and_place; do for mode in expert non_expert; do \
+	  $(PY) -m lerobot_o2o.scripts.record --config_path=configs/record/$${task}_$${mode}.json --overwrite=true || exit 1; \
+	done; done
+
+contact-sheets:  ## docs/cameras_<task>.png
+	$(PY) benchmarks/contact_sheets.py
+
+benchmark:  ## env throughput, render cost, expert success, recording time (minutes; not part of the tests)
+	$(PY) benchmarks/env_throughput.py
+	$(PY) benchmarks/expert_success.py
+	$(PY) benchmarks/record_time.py

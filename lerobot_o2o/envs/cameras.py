@@ -1,0 +1,113 @@
+"""The three-camera rig added to the stock Fetch models, without touching installed files.
+
+* ``global`` — a fixed world camera in front of the table, looking back at the robot: the whole
+  workspace (table, block, goal marker, arm) in one view.
+* ``wrist`` — a hand-eye camera attached to ``robot0:gripper_link``, behind the palm and looking along
+  the fingers: it moves with the gripper and sees the fingers and whatever is between them.
+* ``goal`` — the goal-aware (GSI) view: a world camera re-aimed at each episode's goal, from the side of
+  the table the goal is on, so the goal marker and whatever arrives there are in view.
+
+Cameras are added to an :class:`mujoco.MjSpec` parsed from the installed XML (includes and meshes
+resolve relative to it). They are appended after the stock cameras and refer to nothing by index, so
+the stock env code (which addresses sites/bodies by name, and the goal site as index 0) is unaffected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+CAMERA_NAMES = ("global", "wrist", "goal")
+CAMERA_PREFIX = "o2o_"  # model-level names, so they cannot clash with the stock cameras
+
+# Placements chosen by looking at renders (docs/cameras_*.png).
+GLOBAL_EYE = np.array([2.05, 0.75, 1.05])  # beyond the far edge of the table, above it
+GLOBAL_TARGET = np.array([1.15, 0.75, 0.45])  # table centre, pulled towards the robot
+GLOBAL_FOVY = 50.0
+
+# Wrist camera in the gripper_link frame: +x points out along the fingers (down in the world, since
+# the gripper's orientation is fixed), so the camera sits behind the palm (-x) and slightly off-axis
+# (+z) so the palm mesh does not fill the view, looking along +x and back towards the fingers.
+WRIST_POS = np.array([-0.03, 0.0, 0.08])
+WRIST_LOOK_DIR = np.array([1.0, 0.0, -0.8])  # along the fingers, tilted back so they stay in view
+WRIST_UP = np.array([0.0, 0.0, 1.0])
+WRIST_FOVY = 70.0
+
+GOAL_DISTANCE = 0.57  # metres from the goal
+GOAL_ELEVATION_DEG = 23.0  # looking down at the goal by this angle
+GOAL_FOVY = 45.0
+TABLE_CENTER_Y = 0.75  # the goal camera looks from the side of the table (in y) the goal is on
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    pos: np.ndarray  # (3,) position in the parent frame
+    quat: np.ndarray  # (4,) orientation (w, x, y, z) in the parent frame
+
+
+WORLD_UP = np.array([0.0, 0.0, 1.0])
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = WORLD_UP) -> CameraPose:
+    """Pose of a MuJoCo camera at ``eye`` looking at ``target`` (cameras look along their local -z)."""
+    return look_along(eye, np.asarray(target, dtype=np.float64) - eye, up)
+
+
+def look_along(eye: np.ndarray, direction: np.ndarray, up: np.ndarray) -> CameraPose:
+    forward = np.asarray(direction, dtype=np.float64)
+    forward = forward / np.linalg.norm(forward)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    cam_up = np.cross(right, forward)
+    rot = np.stack([right, cam_up, -forward], axis=1)  # columns: camera x, y, z in the parent frame
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, rot.flatten())
+    return CameraPose(np.asarray(eye, dtype=np.float64).copy(), quat)
+
+
+def goal_camera_pose(goal: np.ndarray) -> CameraPose:
+    """Where the goal camera goes for a given goal: from the goal's side of the table, looking down at it.
+
+    A fixed side was measured to lose the goal behind the arm more often; a higher diagonal view is
+    blocked by the arm for goals in the air.
+    """
+    side = 1.0 if goal[1] >= TABLE_CENTER_Y else -1.0
+    elevation = np.deg2rad(GOAL_ELEVATION_DEG)
+    # Mostly sideways (y), a little from the front (+x) so the gripper approaching from the robot side
+    # does not cover the goal.
+    horizontal = np.array([0.35, side, 0.0])
+    horizontal /= np.linalg.norm(horizontal)
+    offset = GOAL_DISTANCE * (np.cos(elevation) * horizontal + np.array([0.0, 0.0, np.sin(elevation)]))
+    return look_at(goal + offset, goal)
+
+
+def add_cameras(spec: mujoco.MjSpec) -> None:
+    """Add the three cameras to a parsed Fetch model."""
+    pose = look_at(GLOBAL_EYE, GLOBAL_TARGET)
+    spec.worldbody.add_camera(name=CAMERA_PREFIX + "global", pos=pose.pos, quat=pose.quat, fovy=GLOBAL_FOVY)
+
+    gripper = spec.body("robot0:gripper_link")
+    if gripper is None:
+        raise RuntimeError(
+            "the Fetch model has no body 'robot0:gripper_link' (unexpected gymnasium-robotics)"
+        )
+    pose = look_along(WRIST_POS, WRIST_LOOK_DIR, WRIST_UP)
+    gripper.add_camera(name=CAMERA_PREFIX + "wrist", pos=pose.pos, quat=pose.quat, fovy=WRIST_FOVY)
+
+    # Placeholder pose; aimed at the goal after every reset by `aim_goal_camera`.
+    pose = goal_camera_pose(np.array([1.3, 0.75, 0.45]))
+    spec.worldbody.add_camera(name=CAMERA_PREFIX + "goal", pos=pose.pos, quat=pose.quat, fovy=GOAL_FOVY)
+
+
+def camera_id(model: mujoco.MjModel, camera: str) -> int:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_PREFIX + camera)
+
+
+def aim_goal_camera(model: mujoco.MjModel, goal: np.ndarray) -> None:
+    """Re-aim the goal camera (a world camera, so ``cam_pos``/``cam_quat`` are world coordinates)."""
+    cam = camera_id(model, "goal")
+    pose = goal_camera_pose(np.asarray(goal, dtype=np.float64))
+    model.cam_pos[cam] = pose.pos
+    model.cam_quat[cam] = pose.quat

@@ -1,0 +1,210 @@
+"""Fetch Reach / Push / PickAndPlace (gymnasium-robotics v4) seen through three cameras.
+
+Observation (LeRobot's env conventions, see ``lerobot.envs.utils.preprocess_observation``):
+
+* ``pixels``: ``{camera: uint8 (H, W, 3)}`` for the configured cameras;
+* ``agent_pos``: float32 (10,) robot proprioception — gripper xyz, the two finger joints, and their
+  per-step displacements. Never the goal or the block: those must come from the pixels.
+
+With ``obs_type="state"`` nothing is rendered and the observation is ``agent_pos`` plus
+``environment_state`` = float32 (6,) [block xyz (zeros for Reach), goal xyz]: the state-observation mode
+that isolates the RL algorithm from the representation.
+
+``info`` carries the full simulator state (``gripper_pos``, ``finger_pos``, ``object_pos`` — zeros for
+Reach — ``goal_pos``) for experts, probes and debugging, and ``is_success`` (the stock definition:
+achieved goal within 5 cm of the goal). Rewards are the stock sparse rewards: 0 at the goal, -1 otherwise.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlaceEnv
+from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
+from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+
+from lerobot_o2o.envs import cameras as rig
+from lerobot_o2o.envs.state import FetchState
+
+MAX_EPISODE_STEPS = 50  # the stock Fetch horizon (2 s at 25 Hz)
+RENDER_FPS = 25
+MIN_IMAGE_SIZE = 16  # below this the views carry nothing usable
+OBS_TYPES = ("pixels_agent_pos", "state")
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    stock_env: type  # the gymnasium-robotics v4 class we subclass
+    gym_name: str  # the stock id's name, reused under our namespace
+    description: str  # the LeRobot task string (dataset frames, eval)
+
+
+TASKS: dict[str, TaskSpec] = {
+    "reach": TaskSpec(MujocoFetchReachEnv, "FetchReach", "Move the gripper to the red goal marker."),
+    "push": TaskSpec(MujocoFetchPushEnv, "FetchPush", "Push the block to the red goal marker on the table."),
+    "pick_and_place": TaskSpec(
+        MujocoFetchPickAndPlaceEnv,
+        "FetchPickAndPlace",
+        "Pick up the block and place it at the red goal marker.",
+    ),
+}
+
+
+def check_task(task: str) -> TaskSpec:
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}: choose one of {', '.join(TASKS)}")
+    return TASKS[task]
+
+
+def check_cameras(cameras: Sequence[str]) -> tuple[str, ...]:
+    cameras = tuple(cameras)
+    unknown = [c for c in cameras if c not in rig.CAMERA_NAMES]
+    if unknown or not cameras or len(set(cameras)) != len(cameras):
+        raise ValueError(
+            f"invalid cameras {list(cameras)}: use distinct names from {list(rig.CAMERA_NAMES)} "
+            "(e.g. global,wrist for the no-GSI ablation)"
+        )
+    return cameras
+
+
+def _with_camera_rig(stock_env: type) -> type:
+    """Subclass a stock Fetch env so its model is compiled from an MjSpec with our cameras added."""
+
+    def _initialize_simulation(self) -> None:
+        # Same as MujocoRobotEnv._initialize_simulation, but through MjSpec so cameras can be added.
+        spec = mujoco.MjSpec.from_file(self.fullpath)
+        rig.add_cameras(spec)
+        self.model = spec.compile()
+        self.model.vis.quality.offsamples = 4 if self._o2o_multisampling else 0
+        self.data = self._mujoco.MjData(self.model)
+        self._model_names = self._utils.MujocoModelNames(self.model)
+        self.model.vis.global_.offwidth = max(self.width, self._o2o_image_size)
+        self.model.vis.global_.offheight = max(self.height, self._o2o_image_size)
+        self._env_setup(initial_qpos=self.initial_qpos)
+        self.initial_time = self.data.time
+        self.initial_qpos = np.copy(self.data.qpos)
+        self.initial_qvel = np.copy(self.data.qvel)
+
+    def __init__(self, image_size: int, multisampling: bool, **kwargs) -> None:
+        # Read by _initialize_simulation, which the stock __init__ calls.
+        self._o2o_image_size = image_size
+        self._o2o_multisampling = multisampling
+        stock_env.__init__(self, **kwargs)
+
+    attrs = {"__init__": __init__, "_initialize_simulation": _initialize_simulation}
+    return type(f"Rigged{stock_env.__name__}", (stock_env,), attrs)
+
+
+_RIGGED = {name: _with_camera_rig(spec.stock_env) for name, spec in TASKS.items()}
+
+
+class O2OFetchEnv(gym.Env):
+    """A Fetch task with the ``global`` / ``wrist`` / ``goal`` cameras; see the module docstring."""
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
+
+    def __init__(
+        self,
+        task: str = "reach",
+        cameras: Sequence[str] = rig.CAMERA_NAMES,
+        image_size: int = 100,
+        multisampling: bool = False,
+        obs_type: str = "pixels_agent_pos",
+        render_mode: str | None = "rgb_array",
+    ):
+        self.task_spec = check_task(task)
+        self.task_name = task
+        self.cameras = check_cameras(cameras)
+        if image_size < MIN_IMAGE_SIZE:
+            raise ValueError(
+                f"image_size={image_size} is too small: use at least {MIN_IMAGE_SIZE} (default 100)"
+            )
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"unknown obs_type {obs_type!r}: choose one of {', '.join(OBS_TYPES)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode={render_mode!r} is not supported: use 'rgb_array' (headless)")
+        self.image_size = image_size
+        self.multisampling = multisampling
+        self.obs_type = obs_type
+        self.render_mode = render_mode
+        # LeRobot's eval reads these (vector envs call them on the workers).
+        self.task = task
+        self.task_description = self.task_spec.description
+
+        self.sim = _RIGGED[task](image_size=image_size, multisampling=multisampling)
+        self._renderer: mujoco.Renderer | None = None  # made lazily: no GL context before a fork
+        self._camera_ids = {c: rig.camera_id(self.sim.model, c) for c in rig.CAMERA_NAMES}
+
+        agent_pos = spaces.Box(-np.inf, np.inf, (10,), dtype=np.float32)
+        if obs_type == "state":
+            env_state = spaces.Box(-np.inf, np.inf, (6,), dtype=np.float32)
+            self.observation_space = spaces.Dict({"agent_pos": agent_pos, "environment_state": env_state})
+        else:
+            image = spaces.Box(0, 255, (image_size, image_size, 3), dtype=np.uint8)
+            pixels = spaces.Dict({c: image for c in self.cameras})
+            self.observation_space = spaces.Dict({"pixels": pixels, "agent_pos": agent_pos})
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        self.state: FetchState | None = None
+
+    # -- gymnasium API ------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        goal_obs, _ = self.sim.reset(seed=seed)
+        self._move_goal_marker_and_camera()
+        self.state = FetchState.from_goal_obs(goal_obs)
+        info = self._info(bool(self.sim._is_success(goal_obs["achieved_goal"], self.sim.goal)))
+        return self._observation(), info
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (4,):
+            raise ValueError(f"action must have shape (4,) [dx, dy, dz, gripper], got {action.shape}")
+        goal_obs, reward, terminated, truncated, stock_info = self.sim.step(action)
+        self.state = FetchState.from_goal_obs(goal_obs)
+        info = self._info(bool(stock_info["is_success"]))
+        return self._observation(), float(reward), bool(terminated), bool(truncated), info
+
+    def render(self) -> np.ndarray:
+        """The global view (what LeRobot's eval writes to videos), whatever cameras are observed."""
+        return self.render_camera("global")
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()  # avoids an EGLError message at interpreter exit
+            self._renderer = None
+        self.sim.close()
+
+    # -- rendering ----------------------------------------------------------------------------------
+    def render_camera(self, camera: str) -> np.ndarray:
+        """Render one camera (any of the three, observed or not) as uint8 (H, W, 3)."""
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.sim.model, self.image_size, self.image_size)
+            # Freed at exit even if close() is never called (else EGL errors print at interpreter teardown).
+            weakref.finalize(self, self._renderer.close)
+        # After mj_step the kinematics are those of the last substep's start: refresh them (cheap)
+        # so the wrist camera and the bodies are drawn where the observation says they are.
+        mujoco.mj_kinematics(self.sim.model, self.sim.data)
+        mujoco.mj_camlight(self.sim.model, self.sim.data)
+        self._renderer.update_scene(self.sim.data, camera=self._camera_ids[camera])
+        return self._renderer.render()
+
+    def _observation(self) -> dict[str, Any]:
+        if self.obs_type == "state":
+            return {"agent_pos": self.state.agent_pos, "environment_state": self.state.environment_state}
+        pixels = {c: self.render_camera(c) for c in self.cameras}
+        return {"pixels": pixels, "agent_pos": self.state.agent_pos}
+
+    def _move_goal_marker_and_camera(self) -> None:
+        # The stock env moves the goal marker only in _render_callback (which also runs mj_forward).
+        rig.aim_goal_camera(self.sim.model, self.sim.goal)
+        self.sim._render_callback()
+
+    def _info(self, is_success: bool) -> dict[str, Any]:
+        return {"is_success": is_success, **self.state.as_info()}

@@ -1,0 +1,36 @@
+"""What every lerobot-o2o console script shares: draccus parsing and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Callable, Sequence
+
+import draccus
+from draccus.utils import ParsingError
+
+# Errors that mean "bad input": shown as one line naming the problem and the fix, exit status 2.
+USER_ERRORS = (ValueError, FileExistsError, FileNotFoundError, KeyError, RuntimeError)
+
+
+def run_cli[T](
+    prog: str, config_class: type[T], run: Callable[[T], object], args: Sequence[str] | None = None
+):
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        cfg = draccus.parse(config_class, args=args)
+        return run(cfg)
+    except ParsingError as e:
+        # draccus wraps errors raised in a config's __post_init__: show the validation message itself.
+        cause = e.__cause__ or e
+        while isinstance(cause, ParsingError) and cause.__cause__ is not None:
+            cause = cause.__cause__
+        _fail(prog, cause)
+    except USER_ERRORS as e:
+        _fail(prog, e)
+
+
+def _fail(prog: str, error: BaseException) -> None:
+    message = error.args[0] if isinstance(error, KeyError) and error.args else str(error)
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    sys.exit(2)

@@ -1,0 +1,12 @@
+"""Thin import module that LeRobot's plugin discovery finds.
+
+``lerobot.utils.import_utils.register_third_party_plugins`` (called by lerobot-train, lerobot-eval, ...)
+imports every installed distribution whose name starts with ``lerobot_policy_`` (or ``lerobot_env_``, ...)
+under that exact name. Our distribution is ``lerobot_policy_o2o``; importing it registers this project's
+LeRobot configs, so ``--env.type=o2o_fetch`` works with no ``--*.discover_packages_path`` flag.
+"""
+
+import lerobot_o2o  # the gym ids
+import lerobot_o2o.envs.configs  # --env.type=o2o_fetch
+
+__all__ = ["lerobot_o2o"]

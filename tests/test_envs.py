@@ -1,0 +1,162 @@
+"""The three-camera Fetch tasks: spaces, views that respond to the scene, determinism, gym/LeRobot plumbing."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import lerobot_o2o  # noqa: F401  (registers the gym ids)
+from lerobot_o2o.envs import CAMERA_NAMES, TASKS, O2OFetchEnv, gym_id
+
+SIZE = 64  # small renders keep the suite fast; the views are the same at any size
+
+
+@pytest.fixture(scope="module")
+def envs():
+    made = {task: O2OFetchEnv(task, image_size=SIZE) for task in TASKS}
+    yield made
+    for env in made.values():
+        env.close()
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_observation_has_three_uint8_views_and_proprioception_only(envs, task):
+    obs, info = envs[task].reset(seed=0)
+    assert set(obs) == {"pixels", "agent_pos"}
+    assert set(obs["pixels"]) == set(CAMERA_NAMES)
+    for img in obs["pixels"].values():
+        assert img.shape == (SIZE, SIZE, 3) and img.dtype == np.uint8
+    assert obs["agent_pos"].shape == (10,) and obs["agent_pos"].dtype == np.float32
+    # agent_pos is the robot alone: gripper xyz and fingers, never the goal or the block
+    np.testing.assert_allclose(obs["agent_pos"][:3], info["gripper_pos"], atol=1e-6)
+    assert not np.allclose(obs["agent_pos"][:3], info["goal_pos"])
+    assert envs[task].observation_space.contains(obs)
+    assert {"is_success", "gripper_pos", "finger_pos", "object_pos", "goal_pos"} <= set(info)
+    assert (info["object_pos"] == 0).all() == (task == "reach")
+
+
+def test_the_three_views_differ(envs):
+    obs, _ = envs["push"].reset(seed=1)
+    views = [obs["pixels"][c].astype(int) for c in CAMERA_NAMES]
+    for i in range(3):
+        for j in range(i + 1, 3):
+            assert np.abs(views[i] - views[j]).mean() > 10, (CAMERA_NAMES[i], CAMERA_NAMES[j])
+
+
+def test_goal_view_follows_the_goal(envs):
+    env = envs["reach"]
+    a, info_a = env.reset(seed=0)
+    b, info_b = env.reset(seed=5)
+    assert np.linalg.norm(info_a["goal_pos"] - info_b["goal_pos"]) > 0.05
+    goal_change = np.abs(a["pixels"]["goal"].astype(int) - b["pixels"]["goal"].astype(int)).mean()
+    # the robot starts in the same pose: the fixed global view changes only by the small goal marker
+    global_change = np.abs(a["pixels"]["global"].astype(int) - b["pixels"]["global"].astype(int)).mean()
+    assert goal_change > 5 * global_change
+
+
+def test_goal_marker_is_red_in_the_goal_view(envs):
+    # The goal camera is aimed at the goal: the red marker must be visible near the image centre.
+    for seed in range(5):
+        obs, _ = envs["reach"].reset(seed=seed)
+        img = obs["pixels"]["goal"].astype(int)
+        centre = img[SIZE // 4 : 3 * SIZE // 4, SIZE // 4 : 3 * SIZE // 4]
+        red = (centre[..., 0] > 150) & (centre[..., 1] < 80) & (centre[..., 2] < 80)
+        assert red.sum() >= 3, f"goal marker not visible at seed {seed}"
+
+
+def test_wrist_view_moves_with_the_gripper_and_sees_the_fingers_close(envs):
+    env = envs["pick_and_place"]
+    obs0, info0 = env.reset(seed=2)
+    for _ in range(
+        8
+    ):  # move sideways: the world slides past the wrist camera, the global view barely changes
+        obs, *_, info = env.step(np.array([0.0, 1.0, 0.0, 1.0], dtype=np.float32))
+    assert np.linalg.norm(info["gripper_pos"] - info0["gripper_pos"]) > 0.1
+    wrist_change = np.abs(obs["pixels"]["wrist"].astype(int) - obs0["pixels"]["wrist"].astype(int)).mean()
+    global_change = np.abs(obs["pixels"]["global"].astype(int) - obs0["pixels"]["global"].astype(int)).mean()
+    assert wrist_change > 2 * global_change
+    opened = obs["pixels"]["wrist"].astype(int)
+    for _ in range(5):
+        obs, *_, info = env.step(np.array([0.0, 0.0, 0.0, -1.0], dtype=np.float32))
+    assert info["finger_pos"].sum() < 0.01
+    assert np.abs(obs["pixels"]["wrist"].astype(int) - opened).mean() > 1.0  # the fingers moved in view
+
+
+def test_same_seed_gives_identical_observations():
+    a, b = O2OFetchEnv("push", image_size=SIZE), O2OFetchEnv("push", image_size=SIZE)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (5, 4)).astype(np.float32)
+    for env in (a, b):
+        env.reset(seed=123)
+    for action in actions:
+        oa, ra, *_ = a.step(action)
+        ob, rb, *_ = b.step(action)
+        assert ra == rb
+        for c in CAMERA_NAMES:
+            np.testing.assert_array_equal(oa["pixels"][c], ob["pixels"][c])
+        np.testing.assert_array_equal(oa["agent_pos"], ob["agent_pos"])
+    a.close()
+    b.close()
+
+
+def test_camera_subset_and_state_mode():
+    env = O2OFetchEnv("push", cameras=("global", "wrist"), image_size=SIZE)
+    obs, _ = env.reset(seed=0)
+    assert set(obs["pixels"]) == {"global", "wrist"}
+    env.close()
+    env = O2OFetchEnv("push", obs_type="state")
+    obs, info = env.reset(seed=0)
+    assert set(obs) == {"agent_pos", "environment_state"}
+    np.testing.assert_allclose(
+        obs["environment_state"], np.r_[info["object_pos"], info["goal_pos"]], atol=1e-6
+    )
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"task": "stack"}, "unknown task 'stack': choose one of reach, push, pick_and_place"),
+        ({"cameras": ("global", "top")}, "invalid cameras"),
+        ({"image_size": 8}, "image_size=8 is too small"),
+        ({"obs_type": "depth"}, "unknown obs_type"),
+    ],
+)
+def test_bad_options_fail_early_with_the_fix(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        O2OFetchEnv(**kwargs)
+
+
+def test_registered_gym_ids_pass_the_env_checker_and_time_limit():
+    env = gym.make(gym_id("reach"), image_size=SIZE)
+    check_env(env.unwrapped)
+    assert env.spec.max_episode_steps == 50
+    assert env.unwrapped.metadata["render_fps"] == 25
+    assert env.unwrapped.task_description and env.unwrapped.task == "reach"
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (SIZE, SIZE, 3) and frame.dtype == np.uint8
+    steps, truncated = 0, False
+    while not truncated:
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        steps += 1
+    assert steps == 50
+    env.close()
+
+
+def _make_reach():
+    # a module-level function: picklable for the spawned worker, which imports this module (and so
+    # lerobot_o2o, registering the gym id) to unpickle it
+    return gym.make("lerobot_o2o/FetchReach-v4", image_size=SIZE)
+
+
+def test_async_vector_env_with_two_workers():
+    vec = gym.vector.AsyncVectorEnv([_make_reach, _make_reach], context="spawn")
+    obs, _ = vec.reset(seed=[0, 1])
+    assert obs["pixels"]["goal"].shape == (2, SIZE, SIZE, 3)
+    obs, reward, *_ = vec.step(np.zeros((2, 4), dtype=np.float32))
+    assert reward.shape == (2,)
+    # different seeds, different goals: the goal views differ between the workers
+    assert np.abs(obs["pixels"]["goal"][0].astype(int) - obs["pixels"]["goal"][1].astype(int)).mean() > 1
+    vec.close()
