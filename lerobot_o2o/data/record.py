@@ -147,7 +147,6 @@ def check_destination(root: Path, overwrite: bool) -> None:
 def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool = False) -> LeRobotDataset:
     """Record ``spec`` into a LeRobot dataset at ``root`` and return it (read mode)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from tqdm import tqdm
 
     from lerobot_o2o.experts import make_expert
 
@@ -158,11 +157,11 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
         shutil.rmtree(partial)
     root.parent.mkdir(parents=True, exist_ok=True)
 
+    start = time.perf_counter()
     env = O2OFetchEnv(
         spec.task, cameras=spec.cameras, image_size=spec.image_size, multisampling=spec.multisampling
     )
     expert = make_expert(spec.task, spec.mode, seed=spec.seed)
-    description = TASKS[spec.task].description
     dataset = LeRobotDataset.create(
         repo_id=repo_id,
         fps=RENDER_FPS,
@@ -172,29 +171,15 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
         use_videos=False,  # 84-100 px video decode is ~10x slower than PNG on CPU
         image_writer_threads=2,
     )
-    max_attempts = spec.max_attempts or 3 * spec.num_episodes + 10
-    kept: list[EpisodeResult] = []
-    attempts, start = 0, time.perf_counter()
-    with tqdm(total=spec.num_episodes, desc=f"record {spec.task}/{spec.mode}", unit="ep") as bar:
-        while len(kept) < spec.num_episodes:
-            if attempts >= max_attempts:
-                dataset.finalize()
-                raise RuntimeError(
-                    f"only {len(kept)}/{spec.num_episodes} successful episodes in {attempts} attempts: "
-                    "the expert is failing; check the task or raise --max_attempts"
-                )
-            episode = run_episode(env, expert, spec.seed + attempts, description)
-            attempts += 1
-            if not (episode.success or spec.keeps_failures):
-                continue
-            for frame in episode.frames:
-                dataset.add_frame(frame)
-            extra = {"success": episode.success, "success_any": episode.success_any, "seed": episode.seed}
-            with _episode_metadata(dataset, extra):
-                dataset.save_episode()
-            kept.append(episode)
-            bar.update(1)
-            bar.set_postfix(attempts=attempts, success=f"{np.mean([e.success for e in kept]):.0%}")
+    try:
+        kept, attempts = _record_episodes(spec, env, expert, dataset)
+    except BaseException:
+        # Interrupted (Ctrl-C included) or failed: close LeRobot's writers, then discard the half-written
+        # folder. A hard kill skips this, but only ever leaves the hidden ``.partial`` folder behind.
+        dataset.finalize()
+        env.close()
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
     dataset.finalize()
     env.close()
 
@@ -214,7 +199,37 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
     write_card(partial, dataset, info)
     _move_into_place(partial, root, overwrite)
     log.info("recorded %d episodes (%d frames) into %s", info["episodes"], info["frames"], root)
-    return LeRobotDataset(repo_id, root=root)
+    return LeRobotDataset(repo_id, root=root, video_backend="pyav")  # no videos; skips torchcodec probing
+
+
+def _record_episodes(spec: RecordingSpec, env: O2OFetchEnv, expert, dataset: LeRobotDataset):
+    """Roll out episodes until ``spec.num_episodes`` are kept; returns (kept episodes, attempts)."""
+    from tqdm import tqdm
+
+    description = TASKS[spec.task].description
+    max_attempts = spec.max_attempts or 3 * spec.num_episodes + 10
+    kept: list[EpisodeResult] = []
+    attempts = 0
+    with tqdm(total=spec.num_episodes, desc=f"record {spec.task}/{spec.mode}", unit="ep") as bar:
+        while len(kept) < spec.num_episodes:
+            if attempts >= max_attempts:
+                raise RuntimeError(
+                    f"only {len(kept)}/{spec.num_episodes} successful episodes in {attempts} attempts: "
+                    "the expert is failing; check the task or raise --max_attempts"
+                )
+            episode = run_episode(env, expert, spec.seed + attempts, description)
+            attempts += 1
+            if not (episode.success or spec.keeps_failures):
+                continue
+            for frame in episode.frames:
+                dataset.add_frame(frame)
+            extra = {"success": episode.success, "success_any": episode.success_any, "seed": episode.seed}
+            with _episode_metadata(dataset, extra):
+                dataset.save_episode()
+            kept.append(episode)
+            bar.update(1)
+            bar.set_postfix(attempts=attempts, success=f"{np.mean([e.success for e in kept]):.0%}")
+    return kept, attempts
 
 
 def write_card(root: Path, dataset: LeRobotDataset, info: dict[str, Any]) -> None:

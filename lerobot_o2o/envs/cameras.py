@@ -84,7 +84,8 @@ def goal_camera_pose(goal: np.ndarray) -> CameraPose:
 
 
 def add_cameras(spec: mujoco.MjSpec) -> None:
-    """Add the three cameras to a parsed Fetch model."""
+    """Add the three cameras to a parsed Fetch model (and hide the debug geoms they would see)."""
+    hide_mocap_markers(spec)
     pose = look_at(GLOBAL_EYE, GLOBAL_TARGET)
     spec.worldbody.add_camera(name=CAMERA_PREFIX + "global", pos=pose.pos, quat=pose.quat, fovy=GLOBAL_FOVY)
 
@@ -99,6 +100,20 @@ def add_cameras(spec: mujoco.MjSpec) -> None:
     # Placeholder pose; aimed at the goal after every reset by `aim_goal_camera`.
     pose = goal_camera_pose(np.array([1.3, 0.75, 0.45]))
     spec.worldbody.add_camera(name=CAMERA_PREFIX + "goal", pos=pose.pos, quat=pose.quat, fovy=GOAL_FOVY)
+
+
+def hide_mocap_markers(spec: mujoco.MjSpec) -> None:
+    """Make the mocap body's debug geoms invisible.
+
+    The stock model draws the IK target (``robot0:mocap``) as a small box and three 2 m translucent green
+    lines through it. They have no collision (contype 0) and would leak the controller's target into
+    every view, so they are kept but drawn fully transparent.
+    """
+    mocap = spec.body("robot0:mocap")
+    if mocap is None:
+        return
+    for geom in mocap.geoms:
+        geom.rgba = [geom.rgba[0], geom.rgba[1], geom.rgba[2], 0.0]
 
 
 def camera_id(model: mujoco.MjModel, camera: str) -> int:

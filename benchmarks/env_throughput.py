@@ -1,0 +1,122 @@
+"""Collection ceiling: env steps/s with the three cameras (1 and 2 workers) and ms per rendered view.
+
+    python benchmarks/env_throughput.py [--steps 600] [--out benchmarks/results/env_throughput.json]
+
+Random actions, episodes reset on truncation (resets included in the timing). Later throughput goals
+(online RL env steps/s) are expressed against the numbers this prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym
+import numpy as np
+
+import lerobot_o2o
+from lerobot_o2o.envs import CAMERA_NAMES, O2OFetchEnv, gym_id
+
+
+def steps_per_second_single(task: str, steps: int, **kwargs) -> float:
+    env = gym.make(gym_id(task), **kwargs)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())  # GL context made outside the timing
+    start = time.perf_counter()
+    for _ in range(steps):
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def _make_env(task: str, kwargs: dict) -> gym.Env:
+    return gym.make(gym_id(task), **kwargs)  # the worker imported this module, hence lerobot_o2o
+
+
+def steps_per_second_vector(task: str, steps: int, workers: int, **kwargs) -> float:
+    vec = gym.vector.AsyncVectorEnv(
+        [functools.partial(_make_env, task, kwargs) for _ in range(workers)],
+        context="forkserver",
+        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+    )
+    vec.reset(seed=list(range(workers)))
+    actions = np.zeros((workers, 4), dtype=np.float32)
+    vec.step(actions)
+    start = time.perf_counter()
+    for _ in range(steps // workers):
+        vec.step(np.random.uniform(-1, 1, (workers, 4)).astype(np.float32))
+    rate = (steps // workers) * workers / (time.perf_counter() - start)
+    vec.close()
+    return rate
+
+
+def ms_per_view(task: str, image_size: int, multisampling: bool, repeats: int = 200) -> dict[str, float]:
+    env = O2OFetchEnv(task, image_size=image_size, multisampling=multisampling)
+    env.reset(seed=0)
+    out = {}
+    for camera in CAMERA_NAMES:
+        env.render_camera(camera)
+        start = time.perf_counter()
+        for _ in range(repeats):
+            env.render_camera(camera)
+        out[camera] = 1000 * (time.perf_counter() - start) / repeats
+    env.close()
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--tasks", nargs="+", default=["reach", "pick_and_place"])
+    parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
+    args = parser.parse_args()
+
+    rows = []
+    for task in args.tasks:
+        for image_size, msaa in ((100, False), (84, False), (100, True)):
+            kwargs = {"image_size": image_size, "multisampling": msaa}
+            row = {"task": task, "image_size": image_size, "multisampling": msaa}
+            row["views_ms"] = ms_per_view(task, image_size, msaa)
+            row["steps_per_s_1_worker"] = steps_per_second_single(task, args.steps, **kwargs)
+            row["steps_per_s_2_workers"] = steps_per_second_vector(task, args.steps, 2, **kwargs)
+            rows.append(row)
+            print(row, flush=True)
+        physics = steps_per_second_single(task, args.steps * 4, obs_type="state")
+        rows.append({"task": task, "obs_type": "state", "steps_per_s_1_worker": physics})
+
+    result = {
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "mujoco_gl": os.environ["MUJOCO_GL"],
+        "lerobot_o2o": lerobot_o2o.__version__,
+        "steps": args.steps,
+        "rows": rows,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2))
+
+    print("\n| task | obs | size | MSAA | ms/view (global, wrist, goal) | steps/s 1 worker | steps/s 2 workers |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        if r.get("obs_type") == "state":
+            print(f"| {r['task']} | state (no render) | - | - | - | {r['steps_per_s_1_worker']:.0f} | - |")
+            continue
+        views = ", ".join(f"{r['views_ms'][c]:.1f}" for c in CAMERA_NAMES)
+        print(
+            f"| {r['task']} | 3 cameras | {r['image_size']} | {'on' if r['multisampling'] else 'off'} | {views} "
+            f"| {r['steps_per_s_1_worker']:.0f} | {r['steps_per_s_2_workers']:.0f} |"
+        )
+    print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
