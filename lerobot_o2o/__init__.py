@@ -7,4 +7,4 @@ the LeRobot configs (``--env.type=o2o_fetch``).
 
 __version__ = "0.1.0"
 
-from lerobot_o2o import envs  # noqa: F401,E402  (registers the gym ids)
+from lerobot_o2o import envs  # noqa: F401  (registers the gym ids)

@@ -31,10 +31,10 @@ def test_distribution_name_matches_lerobot_prefix_and_is_importable():
 
 
 def test_lerobot_make_env_builds_three_camera_observations():
-    import lerobot_policy_o2o  # noqa: F401  (as discovery would)
     from lerobot.envs.factory import make_env
     from lerobot.envs.utils import env_to_policy_features, preprocess_observation
 
+    import lerobot_policy_o2o  # noqa: F401  (as discovery would)
     from lerobot_o2o.envs.configs import O2OFetchEnvConfig
 
     cfg = O2OFetchEnvConfig(task="push", image_size=64)
@@ -45,9 +45,11 @@ def test_lerobot_make_env_builds_three_camera_observations():
     vec = make_env(cfg, n_envs=1)["o2o_fetch"][0]
     obs, _ = vec.reset(seed=0)
     batch = preprocess_observation(obs)
-    assert set(batch) == {f"observation.images.{c}" for c in ("global", "wrist", "goal")} | {"observation.state"}
+    assert set(batch) == {f"observation.images.{c}" for c in ("global", "wrist", "goal")} | {
+        "observation.state"
+    }
     assert batch["observation.images.wrist"].shape == (1, 3, 64, 64)
-    _, reward, terminated, truncated, info = vec.step(np.zeros((1, 4), dtype=np.float32))
+    _, reward, _, _, info = vec.step(np.zeros((1, 4), dtype=np.float32))
     assert reward.shape == (1,) and "is_success" in info
     assert vec.call("task_description")[0].startswith("Push the block")
     vec.close()

@@ -1,0 +1,167 @@
+"""Push LeRobot datasets to the Hugging Face Hub and pull them back, through LeRobot's own API.
+
+Both helpers talk to whatever endpoint `huggingface_hub` is configured with (`HF_ENDPOINT`, the token from
+`HF_TOKEN` or `hf auth login`). They check their input first and turn the usual mistakes into one-line
+`ValueError` / `FileNotFoundError` messages that name the problem and the fix, rather than letting LeRobot
+fail later in a confusing way. In particular, LeRobot reads a version-like revision (`1.0`, `v1.0`) as a
+*codebase version*: it looks the string up among the repo's tags, rewrites `1.0` to `v1.0`, and falls back to
+another compatible version tag when the asked one is missing. So `pull_dataset` checks that the revision
+exists exactly as given, and `push_dataset` refuses version-like branch names.
+
+lerobot and huggingface_hub are imported inside the functions: importing this module stays cheap.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from huggingface_hub import GitRefs, HfApi
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+logger = logging.getLogger(__name__)
+
+_REPO_ID = re.compile(r"[\w.-]+/[\w.-]+")
+_COMMIT_ID = re.compile(r"[0-9a-f]{7,40}")
+
+
+def push_dataset(
+    root: str | Path,
+    repo_id: str,
+    *,
+    branch: str | None = None,
+    tags: list[str] | None = None,
+    private: bool | None = None,
+    license: str | None = "apache-2.0",
+) -> str:
+    """Upload the LeRobot dataset in `root` to the dataset repo `repo_id`; returns the pushed commit id.
+
+    This is `LeRobotDataset.push_to_hub`: it creates the repo if needed, uploads every file but the temporary
+    `images/` folder, writes a dataset card (with `tags` and `license`), and moves LeRobot's codebase-version tag
+    (`v3.0`) to the pushed commit. `branch` pushes to that branch (created from `main` if new) instead of
+    `main`; `private` sets the visibility of a repo created by this call.
+    """
+    _check_repo_id(repo_id)
+    root = Path(root).expanduser()
+    if not (root / "meta" / "info.json").is_file():
+        raise FileNotFoundError(
+            f"No LeRobot dataset in {str(root)!r} (no meta/info.json): pass --root=<folder of a recorded "
+            "dataset>, e.g. datasets/reach_expert"
+        )
+    if branch is not None:
+        _check_not_version_like(branch)
+
+    from huggingface_hub import HfApi
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_o2o.data.record import RECORDING_INFO, describe
+
+    dataset = LeRobotDataset(repo_id, root=root, video_backend="pyav")  # a local load: no network
+    api = HfApi()
+    if branch:
+        # LeRobot branches off its version tag (`v3.0`), which a new repo does not have yet: create the repo
+        # and the branch from `main` first; its own create_branch(exist_ok=True) then finds the branch there.
+        api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
+        api.create_branch(repo_id, branch=branch, repo_type="dataset", exist_ok=True)
+    card_kwargs = {}
+    recording = root / RECORDING_INFO
+    if recording.is_file():  # recorded by lerobot-o2o: the Hub card says how, as the local one does
+        card_kwargs["dataset_description"] = describe(json.loads(recording.read_text()))
+    dataset.push_to_hub(branch=branch, tags=tags, private=private, license=license, **card_kwargs)
+    commit = api.repo_info(repo_id, repo_type="dataset", revision=branch or "main").sha
+    logger.info("Pushed %s to %s (%s, commit %s)", root, repo_id, branch or "main", commit)
+    return commit
+
+
+def pull_dataset(
+    repo_id: str, *, revision: str | None = None, root: str | Path | None = None, **dataset_kwargs: Any
+) -> LeRobotDataset:
+    """Download the dataset repo `repo_id` at `revision` and load it as a `LeRobotDataset`.
+
+    `revision` is a branch, a tag or a commit id; the default is LeRobot's: the tag of its codebase version
+    (`v3.0`), which `push_dataset` sets. Files go to `root` when given (an exact dataset folder, refreshed from
+    the Hub: files that did not change are not downloaded again), otherwise to LeRobot's revision-safe snapshot
+    cache under `$HF_LEROBOT_HOME/hub`. `dataset_kwargs` go to `LeRobotDataset` (e.g. `video_backend="pyav"`,
+    `episodes=[0, 1]`).
+    """
+    _check_repo_id(repo_id)
+    from huggingface_hub import HfApi
+    from huggingface_hub.errors import RepositoryNotFoundError
+    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    api = HfApi()
+    try:
+        refs = api.list_repo_refs(repo_id, repo_type="dataset")
+    except RepositoryNotFoundError:
+        raise ValueError(
+            f"Dataset repo {repo_id!r} not found on the Hub ({api.endpoint}): check the repo id and your token, "
+            "or push the dataset first (lerobot-o2o-hub --action=push)"
+        ) from None
+    _check_revision(api, repo_id, revision, refs)
+    if not api.file_exists(
+        repo_id, "meta/info.json", repo_type="dataset", revision=revision or CODEBASE_VERSION
+    ):
+        raise ValueError(
+            f"Dataset repo {repo_id!r} at {revision or CODEBASE_VERSION!r} has no meta/info.json, so it is not a "
+            "LeRobot dataset: pass the revision a dataset was pushed to, or push one (lerobot-o2o-hub --action=push)"
+        )
+    return LeRobotDataset(repo_id, root=root, revision=revision, force_cache_sync=True, **dataset_kwargs)
+
+
+def _check_repo_id(repo_id: str) -> None:
+    if not _REPO_ID.fullmatch(repo_id or ""):
+        raise ValueError(
+            f"Invalid repo id {repo_id!r}: use '<namespace>/<name>', e.g. --repo_id=me/reach_expert"
+        )
+
+
+def _check_not_version_like(branch: str) -> None:
+    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+    from lerobot.datasets.utils import is_valid_version
+
+    if is_valid_version(branch):
+        raise ValueError(
+            f"Branch name {branch!r} looks like a version, and LeRobot reads version-like revisions as dataset "
+            f"codebase versions (its own tag is {CODEBASE_VERSION!r}): use a name like 'release-1' or 'expert-10ep'"
+        )
+
+
+def _check_revision(api: HfApi, repo_id: str, revision: str | None, refs: GitRefs) -> None:
+    """Raises ValueError unless LeRobot will download exactly `revision` (None: its default version tag)."""
+    import packaging.version
+    from huggingface_hub.errors import RevisionNotFoundError
+    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+    from lerobot.datasets.utils import is_valid_version
+
+    branches, tags = [ref.name for ref in refs.branches], [ref.name for ref in refs.tags]
+    available = f"branches: {', '.join(branches) or '-'}; tags: {', '.join(tags) or '-'}"
+    if revision is None:
+        if CODEBASE_VERSION not in tags + branches:
+            raise ValueError(
+                f"Dataset repo {repo_id!r} has no {CODEBASE_VERSION!r} tag, LeRobot's default revision "
+                f"({available}): pass --revision=main, or push it with push_dataset, which tags it"
+            )
+        return
+    exists = revision in branches or revision in tags
+    if not exists and _COMMIT_ID.fullmatch(revision):
+        try:
+            api.repo_info(repo_id, repo_type="dataset", revision=revision)
+            exists = True
+        except RevisionNotFoundError:
+            pass
+    if not exists:
+        raise ValueError(
+            f"Revision {revision!r} not found in dataset repo {repo_id!r} ({available}): "
+            "pass one of those or a commit id"
+        )
+    if is_valid_version(revision) and f"v{packaging.version.parse(revision)}" != revision:
+        raise ValueError(
+            f"Revision {revision!r} looks like a version, which LeRobot rewrites to the codebase-version tag "
+            f"'v{packaging.version.parse(revision)}': pull a branch or tag whose name is not version-like "
+            "(e.g. 'release-1'), or the full commit id"
+        )
