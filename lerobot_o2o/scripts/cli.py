@@ -17,6 +17,7 @@ def run_cli[T](
     prog: str, config_class: type[T], run: Callable[[T], object], args: Sequence[str] | None = None
 ):
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # else one INFO line per Hub HTTP request
     try:
         cfg = draccus.parse(config_class, args=args)
         return run(cfg)

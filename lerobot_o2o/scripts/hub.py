@@ -13,7 +13,6 @@ stops with one line naming the problem and the fix, exit status 2.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 
 from lerobot_o2o.scripts.cli import run_cli
@@ -62,7 +61,6 @@ def run(cfg: HubConfig) -> None:
 
 
 def main(args: list[str] | None = None) -> None:
-    logging.getLogger("httpx").setLevel(logging.WARNING)  # one INFO line per HTTP request otherwise
     run_cli("lerobot-o2o-hub", HubConfig, run, args)
 
 
