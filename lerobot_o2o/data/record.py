@@ -169,6 +169,7 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
         root=partial,
         robot_type="fetch",
         use_videos=False,  # 84-100 px video decode is ~10x slower than PNG on CPU
+        video_backend="pyav",  # no videos anyway; skips the torchcodec probe and its traceback
         image_writer_threads=2,
     )
     try:
