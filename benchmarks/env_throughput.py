@@ -104,7 +104,9 @@ def main() -> None:
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))
 
-    print("\n| task | obs | size | MSAA | ms/view (global, wrist, goal) | steps/s 1 worker | steps/s 2 workers |")
+    print(
+        "\n| task | obs | size | MSAA | ms/view (global, wrist, goal) | steps/s 1 worker | steps/s 2 workers |"
+    )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         if r.get("obs_type") == "state":

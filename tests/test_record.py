@@ -52,7 +52,9 @@ def test_images_are_the_rendered_views(reach_dataset):
     ds = LeRobotDataset("test/reach_expert", root=reach_dataset.root, video_backend="pyav")
     stored = (ds[0]["observation.images.goal"].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
     np.testing.assert_array_equal(stored, obs["pixels"]["goal"])
-    np.testing.assert_allclose(ds[0]["observation.environment_state"][3:].numpy(), info["goal_pos"], atol=1e-6)
+    np.testing.assert_allclose(
+        ds[0]["observation.environment_state"][3:].numpy(), info["goal_pos"], atol=1e-6
+    )
 
 
 def test_episode_metadata_records_success_and_seed(reach_dataset):
@@ -136,7 +138,10 @@ def test_expert_that_keeps_failing_stops_with_a_message(tmp_path, monkeypatch):
     [
         (["--task=stack"], "unknown task 'stack': choose one of reach, push, pick_and_place"),
         (["--cameras=[global,top]"], "invalid cameras ['global', 'top']"),
-        (["--image_size=64"], "image_size=64 is below the encoder's 84 px random crop: use --image_size >= 84"),
+        (
+            ["--image_size=64"],
+            "image_size=64 is below the encoder's 84 px random crop: use --image_size >= 84",
+        ),
         (["--mode=random"], "unknown mode 'random'"),
     ],
 )
