@@ -39,13 +39,18 @@ def steps_per_second_single(task: str, steps: int, **kwargs) -> float:
     return rate
 
 
-def _make_env(task: str, kwargs: dict) -> gym.Env:
+def _make_env(task: str, kwargs: dict, llvmpipe_threads: int | None = None) -> gym.Env:
+    if llvmpipe_threads is not None:
+        # Mesa's llvmpipe rasterises with one thread per core by default; read when the GL context is made.
+        os.environ["LP_NUM_THREADS"] = str(llvmpipe_threads)
     return gym.make(gym_id(task), **kwargs)  # the worker imported this module, hence lerobot_o2o
 
 
-def steps_per_second_vector(task: str, steps: int, workers: int, **kwargs) -> float:
+def steps_per_second_vector(
+    task: str, steps: int, workers: int, llvmpipe_threads: int | None = None, **kwargs
+) -> float:
     vec = gym.vector.AsyncVectorEnv(
-        [functools.partial(_make_env, task, kwargs) for _ in range(workers)],
+        [functools.partial(_make_env, task, kwargs, llvmpipe_threads) for _ in range(workers)],
         context="forkserver",
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
     )
@@ -89,6 +94,7 @@ def main() -> None:
             row["views_ms"] = ms_per_view(task, image_size, msaa)
             row["steps_per_s_1_worker"] = steps_per_second_single(task, args.steps, **kwargs)
             row["steps_per_s_2_workers"] = steps_per_second_vector(task, args.steps, 2, **kwargs)
+            row["steps_per_s_2_workers_lp1"] = steps_per_second_vector(task, args.steps, 2, 1, **kwargs)
             rows.append(row)
             print(row, flush=True)
         physics = steps_per_second_single(task, args.steps * 4, obs_type="state")
@@ -105,17 +111,21 @@ def main() -> None:
     Path(args.out).write_text(json.dumps(result, indent=2))
 
     print(
-        "\n| task | obs | size | MSAA | ms/view (global, wrist, goal) | steps/s 1 worker | steps/s 2 workers |"
+        "\n| task | obs | size | MSAA | ms/view (global, wrist, goal) | steps/s 1 worker | steps/s 2 workers "
+        "| 2 workers, LP_NUM_THREADS=1 |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         if r.get("obs_type") == "state":
-            print(f"| {r['task']} | state (no render) | - | - | - | {r['steps_per_s_1_worker']:.0f} | - |")
+            print(
+                f"| {r['task']} | state (no render) | - | - | - | {r['steps_per_s_1_worker']:.0f} | - | - |"
+            )
             continue
         views = ", ".join(f"{r['views_ms'][c]:.1f}" for c in CAMERA_NAMES)
         print(
             f"| {r['task']} | 3 cameras | {r['image_size']} | {'on' if r['multisampling'] else 'off'} | {views} "
-            f"| {r['steps_per_s_1_worker']:.0f} | {r['steps_per_s_2_workers']:.0f} |"
+            f"| {r['steps_per_s_1_worker']:.0f} | {r['steps_per_s_2_workers']:.0f} "
+            f"| {r['steps_per_s_2_workers_lp1']:.0f} |"
         )
     print(f"\nwrote {args.out}")
 
