@@ -29,6 +29,7 @@ import numpy as np
 
 from lerobot_o2o.envs import CAMERA_NAMES, TASKS, O2OFetchEnv, check_cameras, check_task
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS, RENDER_FPS
+from lerobot_o2o.utils.io import partial_path, replace_dir
 
 if TYPE_CHECKING:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -152,7 +153,7 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
 
     root = Path(root)
     check_destination(root, overwrite)
-    partial = root.parent / f".{root.name}.partial"
+    partial = partial_path(root)
     if partial.exists():  # left over by an interrupted run: never a complete dataset, safe to discard
         shutil.rmtree(partial)
     root.parent.mkdir(parents=True, exist_ok=True)
@@ -198,7 +199,8 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
     }
     (partial / RECORDING_INFO).write_text(json.dumps(info, indent=2))
     write_card(partial, dataset, info)
-    _move_into_place(partial, root, overwrite)
+    check_destination(root, overwrite)  # again: something may have appeared there while we recorded
+    replace_dir(partial, root)
     log.info("recorded %d episodes (%d frames) into %s", info["episodes"], info["frames"], root)
     return LeRobotDataset(repo_id, root=root, video_backend="pyav")  # no videos; skips torchcodec probing
 
@@ -265,16 +267,3 @@ def describe(info: dict[str, Any]) -> str:
         f"- recorded with: `lerobot-o2o-record --task={spec['task']} --mode={spec['mode']} "
         f"--num_episodes={spec['num_episodes']} --seed={spec['seed']}`\n"
     )
-
-
-def _move_into_place(partial: Path, root: Path, overwrite: bool) -> None:
-    """Rename the finished dataset to ``root``; an old dataset there is replaced only when asked."""
-    if root.exists():
-        check_destination(root, overwrite)
-        trash = root.parent / f".{root.name}.old"
-        shutil.rmtree(trash, ignore_errors=True)
-        root.rename(trash)
-        partial.rename(root)
-        shutil.rmtree(trash)
-    else:
-        partial.rename(root)
