@@ -8,5 +8,6 @@ LeRobot configs, so ``--env.type=o2o_fetch`` works with no ``--*.discover_packag
 
 import lerobot_o2o  # the gym ids
 import lerobot_o2o.envs.configs  # --env.type=o2o_fetch
+import lerobot_o2o.policies  # --policy.type=o2o_td3
 
 __all__ = ["lerobot_o2o"]

@@ -1,0 +1,113 @@
+"""The replay buffer shared by every policy: frames of features, and transitions between frames.
+
+An observation is stored once, as a *frame*: ``K`` feature vectors (the frozen encoder's output for ``K``
+random crops of the images, drawn when the frame is inserted — or ``K = 1`` for state observations) plus the
+normalised low-dimensional state. A transition refers to two frames (observation, next observation), so
+each env step adds one frame, not two. Sampling picks a crop independently for the observation and the
+next observation, which is DrQ/CURL's random-crop augmentation without running the CNN on every update.
+
+Memory per frame with the three-camera default: 4 crops x 256 x float16 = 2 KB (vs ~254 KB for LeRobot's
+float32 image buffer), so a 200k-step run fits in ~0.5 GB.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Batch:
+    obs: torch.Tensor  # (B, obs_dim) features
+    action: torch.Tensor  # (B, A)
+    reward: torch.Tensor  # (B,)
+    next_obs: torch.Tensor  # (B, obs_dim)
+    terminal: torch.Tensor  # (B,) 1.0 where the next state is terminal (never for Fetch's time limit)
+
+
+class ReplayBuffer:
+    def __init__(self, capacity: int, num_crops: int, feature_dim: int, state_dim: int, action_dim: int):
+        self.capacity = capacity  # transitions (frames get capacity + room for episode starts)
+        frame_capacity = capacity * 2 + 16  # worst case: one-step episodes
+        self.features = np.zeros((frame_capacity, num_crops, feature_dim), dtype=np.float16)
+        self.states = np.zeros((frame_capacity, state_dim), dtype=np.float32)
+        self.obs_idx = np.zeros(capacity, dtype=np.int64)
+        self.next_idx = np.zeros(capacity, dtype=np.int64)
+        self.actions = np.zeros((capacity, action_dim), dtype=np.float32)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.terminals = np.zeros(capacity, dtype=np.float32)
+        self.is_demo = np.zeros(capacity, dtype=bool)
+        self.num_frames = 0
+        self.size = 0
+
+    @property
+    def num_crops(self) -> int:
+        return self.features.shape[1]
+
+    def add_frame(self, features: np.ndarray, state: np.ndarray) -> int:
+        """Store one observation: ``features`` (K, feature_dim) (feature_dim may be 0), ``state`` (state_dim,)."""
+        if self.num_frames >= len(self.states):
+            raise RuntimeError(f"replay buffer full ({len(self.states)} frames): raise its capacity")
+        i = self.num_frames
+        self.features[i] = features
+        self.states[i] = state
+        self.num_frames += 1
+        return i
+
+    def add_transition(
+        self, obs: int, action: np.ndarray, reward: float, next_obs: int, terminal: bool, demo: bool = False
+    ) -> None:
+        if self.size >= self.capacity:
+            raise RuntimeError(f"replay buffer full ({self.capacity} transitions): raise its capacity")
+        i = self.size
+        self.obs_idx[i], self.next_idx[i] = obs, next_obs
+        self.actions[i], self.rewards[i], self.terminals[i], self.is_demo[i] = action, reward, terminal, demo
+        self.size += 1
+
+    def sample(self, batch_size: int, rng: np.random.Generator, device: str | torch.device = "cpu") -> Batch:
+        """Uniform over all transitions (demos included: the buffer is initialised with them)."""
+        idx = rng.integers(0, self.size, batch_size)
+        k_obs = rng.integers(0, self.num_crops, batch_size)
+        k_next = rng.integers(0, self.num_crops, batch_size)
+        return Batch(
+            obs=self._features(self.obs_idx[idx], k_obs, device),
+            action=torch.as_tensor(self.actions[idx], device=device),
+            reward=torch.as_tensor(self.rewards[idx], device=device),
+            next_obs=self._features(self.next_idx[idx], k_next, device),
+            terminal=torch.as_tensor(self.terminals[idx], device=device),
+        )
+
+    def _features(self, frames: np.ndarray, crops: np.ndarray, device) -> torch.Tensor:
+        encoded = self.features[frames, crops].astype(np.float32)
+        return torch.as_tensor(np.concatenate([encoded, self.states[frames]], axis=1), device=device)
+
+    # -- checkpointing -------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, np.ndarray]:
+        f, n = self.num_frames, self.size
+        return {
+            "features": self.features[:f],
+            "states": self.states[:f],
+            "obs_idx": self.obs_idx[:n],
+            "next_idx": self.next_idx[:n],
+            "actions": self.actions[:n],
+            "rewards": self.rewards[:n],
+            "terminals": self.terminals[:n],
+            "is_demo": self.is_demo[:n],
+        }
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        f, n = len(state["states"]), len(state["obs_idx"])
+        if (
+            state["features"].shape[1:] != self.features.shape[1:]
+            or state["states"].shape[1:] != self.states.shape[1:]
+        ):
+            raise ValueError(
+                f"checkpointed buffer holds frames {state['features'].shape[1:]} + state {state['states'].shape[1:]}, "
+                f"this run expects {self.features.shape[1:]} + {self.states.shape[1:]}: the config changed"
+            )
+        self.features[:f], self.states[:f] = state["features"], state["states"]
+        for name in ("obs_idx", "next_idx", "actions", "rewards", "terminals", "is_demo"):
+            getattr(self, name)[:n] = state[name]
+        self.num_frames, self.size = f, n

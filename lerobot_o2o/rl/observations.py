@@ -1,0 +1,56 @@
+"""From env observations and dataset frames to the policy's feature vectors — the same path ``lerobot-eval``
+takes (``preprocess_observation`` → the policy's preprocessor → ``observation_features``), so a policy trained
+here behaves the same when LeRobot evaluates it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+
+class Featurizer:
+    def __init__(self, policy: O2OTD3Policy, preprocessor, num_crops: int, seed: int):
+        self.policy = policy
+        self.preprocessor = preprocessor  # LeRobot pipeline: batch dim, device, mean/std of the states
+        self.num_crops = num_crops if policy.encoder is not None else 1
+        self.generator = torch.Generator().manual_seed(seed)  # crops drawn at insertion
+
+    @property
+    def feature_dim(self) -> int:
+        return self.policy.encoder.feature_dim if self.policy.encoder is not None else 0
+
+    @property
+    def state_dim(self) -> int:
+        return self.policy.obs_dim - self.feature_dim
+
+    def lerobot_batch(self, env_obs: dict[str, Any]) -> dict[str, torch.Tensor]:
+        """A (batched) env observation as the policy's normalised input batch."""
+        from lerobot.envs.utils import preprocess_observation
+
+        return self.preprocessor(preprocess_observation(env_obs))
+
+    @torch.no_grad()
+    def frames(self, batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised batch (N frames) -> (features (N, K, feature_dim) of K random crops, states (N, S))."""
+        cfg = self.policy.config
+        states = torch.cat([batch[k] for k in cfg.state_keys], dim=-1) if cfg.state_keys else None
+        n = batch[(cfg.state_keys or cfg.camera_keys)[0]].shape[0]
+        if self.policy.encoder is None:
+            return np.zeros((n, 1, 0), dtype=np.float16), states.cpu().numpy()
+        images = {k: batch[k] for k in cfg.camera_keys}
+        crops = [
+            self.policy.encoder(images, random_crop=True, generator=self.generator)
+            for _ in range(self.num_crops)
+        ]
+        features = torch.stack(crops, dim=1).cpu().numpy().astype(np.float16)
+        states = states.cpu().numpy() if states is not None else np.zeros((n, 0), dtype=np.float32)
+        return features, states
+
+    @torch.no_grad()
+    def act(self, batch: dict[str, torch.Tensor]) -> np.ndarray:
+        """Deterministic actions (centre crop), as at evaluation."""
+        return self.policy.select_action(batch).cpu().numpy()

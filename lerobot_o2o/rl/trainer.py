@@ -1,0 +1,425 @@
+"""Offline → online training in one process (``lerobot-o2o-train``).
+
+1. The replay buffer is initialised with the demos (a LeRobot dataset).
+2. ``offline_steps`` updates on them: TD3+BC (bc_weight 1, no env interaction).
+3. Online: one env step and one update per step. The schedule's ``t`` keeps counting, so bc_weight falls
+   1 → 0 and exploration_scale rises 0 → 1 over ``transition_steps``; then plain TD3.
+
+Evaluation (deterministic, fixed seeds) runs after the offline phase and every ``eval.every`` env steps; each
+row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step. ``checkpoint/`` holds everything
+needed to continue (policy, optimizer, buffer, schedule step, RNG states); ``--resume=true`` continues a
+killed run. The final policy is saved in LeRobot format under ``policy/`` (``from_pretrained``-loadable).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import random
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import STATE_KEYS, O2OTD3Config
+from lerobot_o2o.rl.buffer import ReplayBuffer
+from lerobot_o2o.rl.evaluate import evaluate
+from lerobot_o2o.utils.io import partial_path, replace_dir
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class DatasetConfig:
+    repo_id: str = "lerobot_o2o/reach_expert"  # the demos (a LeRobot dataset with next.reward)
+    root: str | None = "datasets/reach_expert"  # local folder (None: the Hub / LeRobot's cache)
+    revision: str | None = None  # Hub revision when downloading
+
+
+@dataclass
+class EvalConfig:
+    every: int = 1000  # env steps between evaluations (one also runs right after the offline phase)
+    episodes: int = 20  # deterministic episodes per evaluation
+    seed: int = 100_000  # reset seeds seed, seed+1, ... (clear of the datasets' 0-2000)
+    video: bool = False  # save the first episode's global view of each evaluation as an MP4
+
+
+@dataclass
+class TrainConfig:
+    task: str = "reach"  # reach | push | pick_and_place
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    policy: O2OTD3Config = field(default_factory=O2OTD3Config)  # encoder_path=None -> state observations
+    online_steps: int = 10_000  # env steps after the offline phase (the budget)
+    batch_size: int = 256  # transitions per update
+    num_crops: int = 4  # random crops encoded per stored frame (pixel mode)
+    seed: int = 0  # seeds torch, numpy, python and the env resets
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    checkpoint_every: int = 2000  # env steps between checkpoints (and at the end of the offline phase)
+    output_dir: str = "outputs/train/o2o_reach"  # results, checkpoint, final policy
+    resume: bool = False  # continue the run in output_dir from its checkpoint
+    init_from: str | None = None  # start from a lerobot-train checkpoint (pretrained_model folder)
+    log_every: int = 500  # updates between training-metric log lines
+    # torch intra-op threads. 1 by default: the MLP updates gain little from a second thread, and when the
+    # renderer or another process holds the other core, OpenMP's spinning threads made an update 80x slower
+    # (828 ms vs 9.5 ms measured on 2 cores).
+    torch_threads: int = 1
+
+    def __post_init__(self):
+        from lerobot_o2o.envs import check_task
+
+        check_task(self.task)
+        self.policy.push_to_hub = False  # pushing is explicit (lerobot-o2o-hub / push_to_hub on the policy)
+
+
+def _seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _rng_state(np_rng: np.random.Generator) -> dict[str, Any]:
+    return {"python": random.getstate(), "numpy": np_rng.bit_generator.state, "torch": torch.get_rng_state()}
+
+
+def _set_rng_state(np_rng: np.random.Generator, state: dict[str, Any]) -> None:
+    random.setstate(state["python"])
+    np_rng.bit_generator.state = state["numpy"]
+    torch.set_rng_state(state["torch"])
+
+
+def resolved_config(cfg: TrainConfig) -> dict[str, Any]:
+    import draccus
+
+    return json.loads(json.dumps(draccus.encode(cfg), default=str))
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig):
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+        from lerobot.utils.feature_utils import dataset_to_policy_features
+
+        from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+        from lerobot_o2o.policies.o2o_td3.processor_o2o_td3 import make_o2o_td3_pre_post_processors
+        from lerobot_o2o.rl.observations import Featurizer
+
+        self.cfg = cfg
+        self.out = Path(cfg.output_dir)
+        _seed_everything(cfg.seed)
+        torch.set_num_threads(cfg.torch_threads)
+        self.rng = np.random.default_rng(cfg.seed)
+
+        self.dataset = LeRobotDataset(
+            cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision, video_backend="pyav"
+        )
+        if "next.reward" not in self.dataset.meta.features:
+            raise ValueError(
+                f"dataset {cfg.dataset.repo_id!r} has no 'next.reward' feature (found "
+                f"{sorted(self.dataset.meta.features)}): RL needs rewards; record it with lerobot-o2o-record"
+            )
+        pcfg = cfg.policy
+        features = dataset_to_policy_features(self.dataset.meta.features)
+        if pcfg.uses_pixels:
+            keep = [k for k in features if k.startswith("observation.images.")]
+            keep += ["observation.state"] if pcfg.use_agent_pos else []
+        else:
+            keep = [k for k in STATE_KEYS if k in features]
+        pcfg.input_features = {k: features[k] for k in keep}
+        pcfg.output_features = {"action": features["action"]}
+        if cfg.init_from:
+            self.policy = O2OTD3Policy.from_pretrained(cfg.init_from, config=pcfg)
+        else:
+            self.policy = O2OTD3Policy(pcfg)
+        self.policy.to(pcfg.device)
+        self.preprocessor, self.postprocessor = make_o2o_td3_pre_post_processors(
+            pcfg, self.dataset.meta.stats
+        )
+        self.featurizer = Featurizer(self.policy, self.preprocessor, cfg.num_crops, cfg.seed)
+        self.optimizer = pcfg.get_optimizer_preset().build(self.policy.get_optim_params())
+        self.schedule = pcfg.schedule
+
+        capacity = self.dataset.num_frames + cfg.online_steps + 1
+        self.buffer = ReplayBuffer(
+            capacity, self.featurizer.num_crops, self.featurizer.feature_dim, self.featurizer.state_dim, 4
+        )
+        self.env = self._make_env()
+        self.eval_env = self._make_env()
+        self.env_steps = 0  # online env steps so far
+        self.eval_rows: list[dict[str, Any]] = []
+
+    # -- set-up ----------------------------------------------------------------------------------------
+    def _make_env(self):
+        from lerobot_o2o.envs import O2OFetchEnv
+
+        pcfg = self.cfg.policy
+        if pcfg.uses_pixels:
+            cameras = [k.removeprefix("observation.images.") for k in pcfg.camera_keys]
+            size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0]
+            return O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size)
+        return O2OFetchEnv(self.cfg.task, obs_type="state")
+
+    def load_demos(self) -> None:
+        """Every dataset episode becomes frames and transitions t -> t+1 (the last frame has no successor)."""
+        from tqdm import tqdm
+
+        hf = self.dataset.hf_dataset
+        episodes = np.asarray(hf["episode_index"])
+        actions = np.stack(hf["action"]).astype(np.float32)
+        rewards = np.asarray(hf["next.reward"], dtype=np.float32).reshape(-1)
+        keys = list(self.policy.config.input_features)
+        pixels = self.policy.config.uses_pixels
+        for ep in tqdm(np.unique(episodes), desc="encode demos", unit="ep"):
+            rows = np.flatnonzero(episodes == ep)
+            if pixels:  # decode the episode's images
+                items = [self.dataset[int(i)] for i in rows]
+                raw = {k: torch.stack([it[k] for it in items]) for k in keys}
+            else:  # states only: read the columns, skip the image decoding
+                raw = {k: torch.as_tensor(np.stack([hf[int(i)][k] for i in rows])) for k in keys}
+            batch = self.preprocessor(raw)
+            features, states = self.featurizer.frames(batch)
+            frame_ids = [self.buffer.add_frame(f, s) for f, s in zip(features, states, strict=True)]
+            for j in range(len(rows) - 1):
+                self.buffer.add_transition(
+                    frame_ids[j], actions[rows[j]], rewards[rows[j]], frame_ids[j + 1], False, demo=True
+                )
+        log.info("demo buffer: %d transitions from %d episodes", self.buffer.size, len(np.unique(episodes)))
+
+    # -- learning --------------------------------------------------------------------------------------
+    def update(self, t: int) -> dict[str, float]:
+        b = self.buffer.sample(self.cfg.batch_size, self.rng, self.policy.config.device)
+        loss, info = self.policy.td3_loss(
+            b.obs, b.action, b.reward, b.next_obs, b.terminal, bc_weight=self.schedule.bc_weight(t)
+        )
+        if not math.isfinite(loss.item()):
+            raise FloatingPointError(
+                f"non-finite loss at update {t} ({info}): stopping; the last good checkpoint is in "
+                f"{self.out / 'checkpoint'}"
+            )
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.policy.get_optim_params(), self.policy.config.grad_clip_norm)
+        self.optimizer.step()
+        self.policy.update()
+        return info
+
+    @property
+    def t(self) -> int:
+        return int(self.policy.num_updates)
+
+    def run_offline(self) -> None:
+        from tqdm import tqdm
+
+        pcfg = self.policy.config
+        with tqdm(total=pcfg.offline_steps, initial=self.t, desc="offline TD3+BC", unit="upd") as bar:
+            while self.t < pcfg.offline_steps:
+                info = self.update(self.t + 1)
+                bar.update(1)
+                if self.t % self.cfg.log_every == 0:
+                    bar.set_postfix(critic=f"{info['critic_loss']:.3f}", q=f"{info['q_mean']:.2f}")
+
+    def run_online(self) -> None:
+        from tqdm import tqdm
+
+        cfg, pcfg = self.cfg, self.policy.config
+        obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
+        current = self._insert_frame(obs)
+        start, updates_time = time.perf_counter(), 0.0
+        with tqdm(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
+            while self.env_steps < cfg.online_steps:
+                t = self.t + 1
+                batch = self.featurizer.lerobot_batch(obs)
+                action = self.featurizer.act(batch)[0]
+                noise = self.rng.normal(0.0, pcfg.exploration_noise, size=action.shape)
+                action = np.clip(action + self.schedule.exploration_scale(t) * noise, -1.0, 1.0).astype(
+                    np.float32
+                )
+                obs, reward, terminated, truncated, _ = self.env.step(action)
+                nxt = self._insert_frame(obs)
+                self.buffer.add_transition(current, action, reward, nxt, terminated)
+                current = nxt
+                if terminated or truncated:
+                    obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
+                    current = self._insert_frame(obs)
+                tic = time.perf_counter()
+                self.update(t)
+                updates_time += time.perf_counter() - tic
+                self.env_steps += 1
+                bar.update(1)
+                if self.env_steps % cfg.eval.every == 0 or self.env_steps == cfg.online_steps:
+                    row = self.evaluate()
+                    elapsed = time.perf_counter() - start
+                    bar.set_postfix(success=f"{row['success']:.0%}", sps=f"{bar.n / max(elapsed, 1e-9):.0f}")
+                if self.env_steps % cfg.checkpoint_every == 0:
+                    self.save_checkpoint()
+        self.throughput = {
+            "online_env_steps_per_s": cfg.online_steps / max(time.perf_counter() - start, 1e-9),
+            "updates_per_s": cfg.online_steps / max(updates_time, 1e-9),
+        }
+
+    def _insert_frame(self, obs) -> int:
+        features, states = self.featurizer.frames(self.featurizer.lerobot_batch(obs))
+        return self.buffer.add_frame(features[0], states[0])
+
+    def evaluate(self) -> dict[str, Any]:
+        cfg = self.cfg
+        frames: list | None = [] if cfg.eval.video else None
+
+        def act(obs):
+            return self.featurizer.act(self.featurizer.lerobot_batch(obs))[0]
+
+        result = evaluate(self.eval_env, act, cfg.eval.episodes, cfg.eval.seed, frames)
+        t = self.t
+        row = {
+            "env_step": self.env_steps,
+            "update": t,
+            "phase": self.schedule.phase(t),
+            "bc_weight": self.schedule.bc_weight(t),
+            "exploration_scale": self.schedule.exploration_scale(t),
+            **asdict(result),
+        }
+        self.eval_rows.append(row)
+        self._write_eval_log()
+        if frames:
+            self._write_video(frames, self.out / "videos" / f"eval_{self.env_steps:07d}.mp4")
+        log.info("eval %s", row)
+        return row
+
+    # -- outputs ---------------------------------------------------------------------------------------
+    def _write_eval_log(self) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        with open(self.out / "eval.jsonl", "w") as f:
+            f.writelines(json.dumps(r) + "\n" for r in self.eval_rows)
+        with open(self.out / "eval.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(self.eval_rows[0]))
+            writer.writeheader()
+            writer.writerows(self.eval_rows)
+
+    def _write_video(self, frames: list[np.ndarray], path: Path) -> None:
+        import imageio.v2 as imageio
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        imageio.mimsave(path, frames, fps=25)
+
+    def save_checkpoint(self) -> None:
+        ckpt = self.out / "checkpoint"
+        tmp = partial_path(ckpt)
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        self.policy.save_pretrained(tmp / "policy")
+        torch.save(
+            {
+                "optimizer": self.optimizer.state_dict(),
+                "env_steps": self.env_steps,
+                "rng": _rng_state(self.rng),
+                "eval_rows": self.eval_rows,
+                "config": resolved_config(self.cfg),
+            },
+            tmp / "trainer_state.pt",
+        )
+        np.savez(tmp / "buffer.npz", **self.buffer.state_dict())
+        replace_dir(tmp, ckpt)
+
+    def load_checkpoint(self) -> None:
+        ckpt = self.out / "checkpoint"
+        state = torch.load(ckpt / "trainer_state.pt", weights_only=False)
+        saved, now = state["config"], resolved_config(self.cfg)
+        changed = sorted(k for k in set(saved) | set(now) if k != "resume" and saved.get(k) != now.get(k))
+        if changed:
+            raise ValueError(
+                f"cannot resume {self.out}: the config changed ({', '.join(changed)}); "
+                "resume with the same config, or start a new --output_dir"
+            )
+        from safetensors.torch import load_file
+
+        self.policy.load_state_dict(load_file(ckpt / "policy" / "model.safetensors"))
+        self.optimizer.load_state_dict(state["optimizer"])
+        with np.load(ckpt / "buffer.npz") as buffer:
+            self.buffer.load_state_dict(dict(buffer))
+        self.env_steps = state["env_steps"]
+        self.eval_rows = state["eval_rows"]
+        _set_rng_state(self.rng, state["rng"])
+        log.info("resumed from %s at update %d, env step %d", ckpt, self.t, self.env_steps)
+
+    def save_final(self) -> Path:
+        final = self.out / "policy"
+        tmp = partial_path(final)
+        shutil.rmtree(tmp, ignore_errors=True)
+        self.policy.save_pretrained(tmp)
+        self.preprocessor.save_pretrained(tmp)
+        self.postprocessor.save_pretrained(tmp)
+        replace_dir(tmp, final)
+        return final
+
+    def plot(self) -> Path:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        steps = [r["env_step"] for r in self.eval_rows]
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        ax.plot(steps, [100 * r["success"] for r in self.eval_rows], marker="o", label="success (final step)")
+        ax.plot(steps, [100 * r["bc_weight"] for r in self.eval_rows], "--", label="bc_weight x100")
+        ax.plot(
+            steps, [100 * r["exploration_scale"] for r in self.eval_rows], ":", label="exploration_scale x100"
+        )
+        trans = self.policy.config.transition_steps
+        ax.axvspan(0, trans, color="grey", alpha=0.15, label="transition")
+        ax.set(xlabel="online env steps", ylabel="%", ylim=(-5, 105), title=f"O2O-TD3 {self.cfg.task}")
+        ax.legend(fontsize=7, loc="lower right")
+        fig.tight_layout()
+        path = self.out / "learning_curve.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return path
+
+    def close(self) -> None:
+        self.env.close()
+        self.eval_env.close()
+
+
+def train(cfg: TrainConfig) -> Path:
+    out = Path(cfg.output_dir)
+    if out.exists() and any(out.iterdir()) and not cfg.resume:
+        raise FileExistsError(
+            f"output_dir {out} already exists: pass --resume=true to continue it, or a new --output_dir"
+        )
+    if cfg.resume and not (out / "checkpoint" / "trainer_state.pt").exists():
+        raise FileNotFoundError(
+            f"nothing to resume in {out} (no checkpoint/): drop --resume to start a new run"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(cfg)
+    (out / "train_config.json").write_text(json.dumps(resolved_config(cfg), indent=2))
+    if cfg.resume:
+        trainer.load_checkpoint()
+    else:
+        trainer.load_demos()
+    start = time.perf_counter()
+    trainer.run_offline()
+    if trainer.env_steps == 0 and not any(r["env_step"] == 0 for r in trainer.eval_rows):
+        trainer.evaluate()  # the end of the offline phase: must keep what the demos teach
+        trainer.save_checkpoint()
+    trainer.run_online()
+    trainer.save_checkpoint()
+    final = trainer.save_final()
+    curve = trainer.plot()
+    summary = {
+        "final_success": trainer.eval_rows[-1]["success"],
+        "offline_end_success": next(r["success"] for r in trainer.eval_rows if r["env_step"] == 0),
+        "seconds": time.perf_counter() - start,
+        **getattr(trainer, "throughput", {}),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    trainer.close()
+    print(
+        f"done: success {summary['final_success']:.0%} after {cfg.online_steps} online steps "
+        f"(end of offline phase: {summary['offline_end_success']:.0%})\n"
+        f"  eval log: {out / 'eval.csv'}\n  learning curve: {curve}\n  policy (LeRobot format): {final}"
+    )
+    return out

@@ -1,0 +1,258 @@
+"""O2O-TD3: the policy contract, the loss, and the offline → online trainer (state observations: fast)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+
+import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
+from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+ROOT = Path(__file__).resolve().parents[1]
+REACH = ROOT / "datasets" / "reach_expert"
+
+
+def state_policy(**kwargs) -> O2OTD3Policy:
+    cfg = O2OTD3Config(
+        device="cpu",
+        push_to_hub=False,
+        input_features={
+            "observation.state": PolicyFeature(FeatureType.STATE, (10,)),
+            "observation.environment_state": PolicyFeature(FeatureType.ENV, (6,)),
+        },
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))},
+        **kwargs,
+    )
+    torch.manual_seed(0)
+    return O2OTD3Policy(cfg)
+
+
+def feature_batch(n=32, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "obs": torch.randn(n, 16, generator=g),
+        "action": torch.rand(n, 4, generator=g) * 2 - 1,
+        "reward": -torch.ones(n),
+        "next_obs": torch.randn(n, 16, generator=g),
+        "terminal": torch.zeros(n),
+    }
+
+
+def test_select_action_shape_and_range():
+    policy = state_policy()
+    batch = {
+        "observation.state": torch.randn(5, 10) * 10,
+        "observation.environment_state": torch.randn(5, 6) * 10,
+    }
+    action = policy.select_action(batch)
+    assert action.shape == (5, 4) and action.abs().max() <= 1.0
+    assert policy.predict_action_chunk(batch).shape == (5, 1, 4)
+
+
+def test_bc_term_vanishes_after_the_transition_and_dominates_before():
+    policy = state_policy()
+    b = feature_batch()
+    other_actions = {**b, "action": -b["action"]}
+    # bc_weight 0 (online): the actor loss does not depend on the dataset's actions
+    _, online = policy.td3_loss(**b, bc_weight=0.0)
+    _, online_other = policy.td3_loss(**other_actions, bc_weight=0.0)
+    assert online["actor_loss"] == pytest.approx(online_other["actor_loss"])
+    # bc_weight 1 (offline): it does, by exactly the BC term
+    _, offline = policy.td3_loss(**b, bc_weight=1.0)
+    assert offline["actor_loss"] == pytest.approx(online["actor_loss"] + offline["bc_mse"], rel=1e-5)
+
+
+def test_lambda_is_alpha_over_mean_abs_q_with_the_floor():
+    policy = state_policy(alpha=2.5)
+    b = feature_batch()
+    with torch.no_grad():
+        q = policy.critic(b["obs"], policy.actor(b["obs"]))[0]
+    _, info = policy.td3_loss(**b, bc_weight=1.0)
+    assert info["lambda"] == pytest.approx(2.5 / q.abs().mean().item(), rel=1e-5)
+    floored = state_policy(alpha=2.5, q_scale_floor=50.0)
+    _, info = floored.td3_loss(**b, bc_weight=1.0)
+    assert info["lambda"] == pytest.approx(2.5 / 50.0)
+
+
+def test_actor_loss_does_not_move_the_critics_and_targets_follow_softly():
+    policy = state_policy(tau=0.1)
+    b = feature_batch()
+    pi = policy.actor(b["obs"])
+    frozen = {k: v.detach() for k, v in policy.critic.named_parameters()}
+    q = torch.func.functional_call(policy.critic, frozen, (b["obs"], pi))[0]
+    (-q.mean()).backward()
+    assert all(p.grad is None for p in policy.critic.parameters())
+    assert any(p.grad is not None for p in policy.actor.parameters())
+    before = [p.clone() for p in policy.actor_target.parameters()]
+    with torch.no_grad():
+        for p in policy.actor.parameters():
+            p.add_(1.0)
+    policy.update()  # num_updates 0 -> targets updated (policy_delay 2 counts from 0)
+    for b0, p, t in zip(before, policy.actor.parameters(), policy.actor_target.parameters(), strict=True):
+        torch.testing.assert_close(t, b0 + 0.1 * (p - b0))
+    assert int(policy.num_updates) == 1
+
+
+def test_td_targets_are_clipped_to_the_reward_range():
+    policy = state_policy(discount=0.9)
+    with torch.no_grad():
+        for p in policy.critic_target.parameters():
+            p.fill_(0.0)
+        policy.critic_target.q1[-1].bias.fill_(+5.0)  # a critic that believes in positive returns
+        policy.critic_target.q2[-1].bias.fill_(+5.0)
+    b = feature_batch()
+    b["reward"] = torch.zeros_like(b["reward"])
+    with torch.no_grad():
+        q1, q2 = policy.critic(b["obs"], b["action"])
+    _, info = policy.td3_loss(**b, bc_weight=1.0)
+    # y = clip(0 + 0.9 * 5, -10, 0) = 0: the critic loss is the squared Q, not (Q - 4.5)^2
+    expected = (q1**2).mean() + (q2**2).mean()
+    assert info["critic_loss"] == pytest.approx(expected.item(), rel=1e-4)
+
+
+def test_save_and_load_give_identical_actions(tmp_path):
+    policy = state_policy()
+    policy.save_pretrained(tmp_path / "p")
+    loaded = O2OTD3Policy.from_pretrained(tmp_path / "p")
+    batch = {"observation.state": torch.randn(7, 10), "observation.environment_state": torch.randn(7, 6)}
+    torch.testing.assert_close(policy.select_action(batch), loaded.select_action(batch), rtol=0, atol=0)
+
+
+def test_config_rejects_bad_features():
+    with pytest.raises(ValueError, match="expects a \\(4,\\) 'action' feature"):
+        state_policy().config.__class__(
+            input_features={"observation.state": PolicyFeature(FeatureType.STATE, (10,))},
+            output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))},
+        ).validate_features()
+
+
+@pytest.mark.slow
+def test_lerobot_train_runs_the_offline_phase_without_a_discovery_flag(tmp_path):
+    out = tmp_path / "lt"
+    cmd = [
+        str(Path(sys.executable).parent / "lerobot-train"),
+        "--policy.type=o2o_td3",
+        "--dataset.repo_id=lerobot_o2o/reach_expert",
+        f"--dataset.root={REACH}",
+        "--steps=3",
+        "--batch_size=8",
+        "--num_workers=0",
+        "--save_freq=3",
+        "--policy.push_to_hub=false",
+        "--policy.device=cpu",
+        f"--output_dir={out}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    model = out / "checkpoints" / "000003" / "pretrained_model"
+    loaded = O2OTD3Policy.from_pretrained(model)
+    assert int(loaded.num_updates) == 3  # update() ran after every optimizer step
+
+
+# -- the trainer --------------------------------------------------------------------------------------
+def small_config(out: Path, **overrides):
+    from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig
+
+    cfg = TrainConfig(
+        task="reach",
+        dataset=DatasetConfig(root=str(REACH)),
+        online_steps=60,
+        batch_size=32,
+        eval=EvalConfig(every=30, episodes=2),
+        checkpoint_every=30,
+        output_dir=str(out),
+        **overrides,
+    )
+    cfg.policy.offline_steps = 20
+    cfg.policy.transition_steps = 40
+    cfg.policy.device = "cpu"
+    return cfg
+
+
+def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    out = train(small_config(tmp_path / "run"))
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60]
+    assert [r["phase"] for r in rows] == ["offline", "transition", "online"]
+    assert rows[0]["bc_weight"] == 1.0 and rows[0]["exploration_scale"] == 0.0
+    # t = 20 offline + 30 online updates: 30 of the 40 transition steps done
+    assert rows[1]["bc_weight"] == pytest.approx(0.25) and rows[2]["bc_weight"] == 0.0
+    assert (out / "learning_curve.png").stat().st_size > 1000
+    assert json.loads((out / "train_config.json").read_text())["policy"]["offline_steps"] == 20
+    policy = O2OTD3Policy.from_pretrained(out / "policy")
+    assert int(policy.num_updates) == 80  # 20 offline + 60 online
+    assert (out / "policy" / "policy_preprocessor.json").exists()
+
+
+def test_killed_run_resumes_and_the_schedule_continues(tmp_path, monkeypatch):
+    from lerobot_o2o.rl import trainer as trainer_module
+
+    cfg = small_config(tmp_path / "run")
+    real_update, calls = trainer_module.Trainer.update, {"n": 0}
+
+    def dying_update(self, t):
+        calls["n"] += 1
+        if calls["n"] == 20 + 45:  # after the checkpoint at env step 30, before the one at 60
+            raise KeyboardInterrupt
+        return real_update(self, t)
+
+    monkeypatch.setattr(trainer_module.Trainer, "update", dying_update)
+    with pytest.raises(KeyboardInterrupt):
+        trainer_module.train(cfg)
+    monkeypatch.setattr(trainer_module.Trainer, "update", real_update)
+    cfg.resume = True
+    out = trainer_module.train(cfg)
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60]
+    assert rows[-1]["update"] == 80  # resumed at update 50 (env step 30), not from scratch
+    assert int(O2OTD3Policy.from_pretrained(out / "policy").num_updates) == 80
+
+
+def test_resume_with_a_changed_config_is_refused(tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    cfg = small_config(tmp_path / "run")
+    train(cfg)
+    cfg.resume, cfg.batch_size = True, 64
+    with pytest.raises(ValueError, match="the config changed \\(batch_size\\)"):
+        train(cfg)
+
+
+def test_existing_output_dir_needs_resume(tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "x").write_text("")
+    with pytest.raises(FileExistsError, match="pass --resume=true"):
+        train(small_config(tmp_path / "run"))
+
+
+def test_dataset_without_rewards_is_refused(tmp_path, tiny_lerobot_dataset):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_o2o.rl.trainer import DatasetConfig, train
+
+    src_repo, src_root = tiny_lerobot_dataset
+    src = LeRobotDataset(src_repo, root=src_root, video_backend="pyav")
+    features = {k: v for k, v in src.meta.features.items() if k in ("observation.state", "action")}
+    ds = LeRobotDataset.create(
+        "t/no_reward", fps=10, features=features, root=tmp_path / "nr", use_videos=False
+    )
+    for _ in range(3):
+        ds.add_frame(
+            {"observation.state": np.zeros(10, np.float32), "action": np.zeros(4, np.float32), "task": "x"}
+        )
+    ds.save_episode()
+    ds.finalize()
+    cfg = small_config(tmp_path / "run")
+    cfg.dataset = DatasetConfig(repo_id="t/no_reward", root=str(tmp_path / "nr"))
+    with pytest.raises(ValueError, match=r"has no 'next\.reward' feature"):
+        train(cfg)
