@@ -175,10 +175,15 @@ def small_config(out: Path, **overrides):
     return cfg
 
 
-def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(tmp_path):
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
     from lerobot_o2o.rl.trainer import train
 
-    out = train(small_config(tmp_path / "run"))
+    return train(small_config(tmp_path_factory.mktemp("smoke") / "run"))
+
+
+def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(smoke_run):
+    out = smoke_run
     rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
     assert [r["env_step"] for r in rows] == [0, 30, 60]
     assert [r["phase"] for r in rows] == ["offline", "transition", "online"]
@@ -190,6 +195,24 @@ def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(tmp_
     policy = O2OTD3Policy.from_pretrained(out / "policy")
     assert int(policy.num_updates) == 80  # 20 offline + 60 online
     assert (out / "policy" / "policy_preprocessor.json").exists()
+
+
+@pytest.mark.slow
+def test_lerobot_eval_evaluates_the_trained_policy(smoke_run, tmp_path):
+    cmd = [
+        str(Path(sys.executable).parent / "lerobot-eval"),
+        f"--policy.path={smoke_run / 'policy'}",
+        "--env.type=o2o_fetch",
+        "--env.task=reach",
+        "--env.obs_type=state",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--output_dir={tmp_path / 'eval'}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "'n_episodes': 2" in proc.stdout + proc.stderr
 
 
 def test_killed_run_resumes_and_the_schedule_continues(tmp_path, monkeypatch):

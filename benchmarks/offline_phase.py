@@ -1,0 +1,79 @@
+"""Does the offline phase keep what the demos teach? Success at the end of the offline phase, per variant.
+
+    python benchmarks/offline_phase.py [--task reach] [--obs state] [--seeds 0 1] [--offline-steps 5000]
+
+Variants (each a config of the same trainer; online_steps=0, so only the offline phase runs):
+  bc            pure behaviour cloning (alpha = 0: the actor loss is the BC term alone) — the reference
+  td3bc_paper   TD3+BC as in the paper: alpha 2.5, lambda = alpha / mean|Q|, no floor
+  td3bc_floorN  the same with mean|Q| floored at N in lambda (the deviation this project ships)
+Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+VARIANTS = {
+    "bc": {"alpha": 0.0},
+    "td3bc_paper": {"alpha": 2.5, "q_scale_floor": 0.0},
+    "td3bc_floor10": {"alpha": 2.5, "q_scale_floor": 10.0},
+    "td3bc_floor50": {"alpha": 2.5, "q_scale_floor": 50.0},
+}
+
+
+def run_cell(task: str, obs: str, variant: str, seed: int, offline_steps: int, encoder: str | None) -> dict:
+    import lerobot_policy_o2o  # noqa: F401
+    from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig, train
+
+    out = Path(tempfile.mkdtemp(prefix="offline_phase_"))
+    cfg = TrainConfig(
+        task=task,
+        dataset=DatasetConfig(repo_id=f"lerobot_o2o/{task}_expert", root=f"datasets/{task}_expert"),
+        online_steps=0,
+        seed=seed,
+        eval=EvalConfig(episodes=20),
+        output_dir=str(out / "run"),
+    )
+    cfg.policy.offline_steps = offline_steps
+    cfg.policy.encoder_path = encoder if obs == "pixels" else None
+    for k, v in VARIANTS[variant].items():
+        setattr(cfg.policy, k, v)
+    run = train(cfg)
+    row = json.loads((run / "eval.jsonl").read_text().splitlines()[0])
+    shutil.rmtree(out, ignore_errors=True)
+    return {"success": row["success"], "success_any": row["success_any"], "offline_steps": offline_steps}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="reach")
+    parser.add_argument("--obs", default="state", choices=["state", "pixels"])
+    parser.add_argument("--encoder", default=None, help="pretrained encoder folder (pixels)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--offline-steps", type=int, default=5000)
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    args = parser.parse_args()
+    path = Path(f"benchmarks/results/offline_phase_{args.task}_{args.obs}.json")
+    results = json.loads(path.read_text()) if path.exists() else {}
+    for variant in args.variants:
+        for seed in args.seeds:
+            key = f"{variant}/seed{seed}"
+            if key in results:
+                continue
+            results[key] = run_cell(args.task, args.obs, variant, seed, args.offline_steps, args.encoder)
+            path.write_text(json.dumps(results, indent=2))
+            print(key, results[key], flush=True)
+    print(f"\n| variant | success at the end of the offline phase ({args.task}, {args.obs}) |\n|---|---|")
+    for variant in args.variants:
+        vals = [
+            results[f"{variant}/seed{s}"]["success"] for s in args.seeds if f"{variant}/seed{s}" in results
+        ]
+        print(f"| {variant} | {', '.join(f'{v:.0%}' for v in vals)} |")
+
+
+if __name__ == "__main__":
+    main()
