@@ -69,7 +69,7 @@ def test_bc_term_vanishes_after_the_transition_and_dominates_before():
 
 
 def test_lambda_is_alpha_over_mean_abs_q_with_the_floor():
-    policy = state_policy(alpha=2.5)
+    policy = state_policy(alpha=2.5, q_scale_floor=0.0)  # the paper: no floor
     b = feature_batch()
     with torch.no_grad():
         q = policy.critic(b["obs"], policy.actor(b["obs"]))[0]

@@ -45,10 +45,12 @@ class O2OTD3Config(PreTrainedConfig):
 
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
     alpha: float = 2.5  # TD3+BC: lambda = alpha / mean|Q|
-    # Deviation (measured, see README): a floor on mean|Q| in lambda. With 10 sparse-reward demos the
-    # critic's |Q| stays small for thousands of updates, lambda becomes large and the actor follows the
-    # critic's extrapolation off the data, destroying the BC skill. 0 disables the floor (paper).
-    q_scale_floor: float = 0.0
+    # Deviation (measured: benchmarks/offline_phase.py, README): a floor on mean|Q| in lambda. With 10
+    # sparse-reward demos the critic's |Q| stays ~0.3-2 for thousands of updates, lambda = 2.5 / mean|Q|
+    # becomes large and the actor follows the critic's extrapolation off the data: the paper's TD3+BC ended
+    # the offline phase at 0% on Reach where pure BC reached 15-35%. Floored at 10 (lambda <= 0.25) it
+    # kept 35-40%. Once |Q| grows past the floor online, lambda is the paper's. 0 disables the floor.
+    q_scale_floor: float = 10.0
     # Deviation: clip TD targets to the range the rewards allow, [r_min, r_max] / (1 - gamma). Sparse
     # rewards in {-1, 0} put every true Q in [-1/(1-gamma), 0]; without the clip Q was seen going positive.
     clip_td_target: bool = True

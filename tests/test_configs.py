@@ -1,0 +1,34 @@
+"""Every shipped JSON config parses into its CLI's config class (a typo'd key fails here, not in a long run)."""
+
+from pathlib import Path
+
+import draccus
+import pytest
+
+import lerobot_policy_o2o  # noqa: F401  (registers the LeRobot configs)
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def config_classes():
+    from lerobot_o2o.rl.trainer import TrainConfig
+    from lerobot_o2o.scripts.record import RecordConfig
+
+    classes = {"record": RecordConfig, "o2o": TrainConfig}
+    try:
+        from lerobot_o2o.scripts.pretrain import PretrainConfig
+
+        classes["pretrain"] = PretrainConfig
+    except ImportError:
+        pass
+    return classes
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*/*.json")), ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_shipped_config_parses(path):
+    classes = config_classes()
+    assert path.parent.name in classes, f"no config class known for configs/{path.parent.name}/"
+    cfg = draccus.parse(classes[path.parent.name], args=[f"--config_path={path}"])
+    task = getattr(cfg, "task", None)
+    if task is not None:
+        assert task in path.stem  # configs/<kind>/<task>[_variant].json
