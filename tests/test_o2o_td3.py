@@ -279,3 +279,14 @@ def test_dataset_without_rewards_is_refused(tmp_path, tiny_lerobot_dataset):
     cfg.dataset = DatasetConfig(repo_id="t/no_reward", root=str(tmp_path / "nr"))
     with pytest.raises(ValueError, match=r"has no 'next\.reward' feature"):
         train(cfg)
+
+
+def test_bc_term_uses_only_demo_transitions_when_asked():
+    policy = state_policy(bc_on_demos_only=True)
+    b = feature_batch()
+    is_demo = torch.zeros(32, dtype=torch.bool)
+    is_demo[:8] = True
+    scrambled = {**b, "action": torch.cat([b["action"][:8], -b["action"][8:]])}  # online actions changed
+    _, first = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo)
+    _, second = policy.td3_loss(**scrambled, bc_weight=1.0, is_demo=is_demo)
+    assert first["bc_mse"] == pytest.approx(second["bc_mse"])

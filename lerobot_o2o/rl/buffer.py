@@ -25,6 +25,7 @@ class Batch:
     reward: torch.Tensor  # (B,)
     next_obs: torch.Tensor  # (B, obs_dim)
     terminal: torch.Tensor  # (B,) 1.0 where the next state is terminal (never for Fetch's time limit)
+    is_demo: torch.Tensor  # (B,) bool: the transition comes from the demonstrations
 
 
 class ReplayBuffer:
@@ -66,9 +67,28 @@ class ReplayBuffer:
         self.actions[i], self.rewards[i], self.terminals[i], self.is_demo[i] = action, reward, terminal, demo
         self.size += 1
 
-    def sample(self, batch_size: int, rng: np.random.Generator, device: str | torch.device = "cpu") -> Batch:
-        """Uniform over all transitions (demos included: the buffer is initialised with them)."""
-        idx = rng.integers(0, self.size, batch_size)
+    @property
+    def num_demos(self) -> int:
+        """Demos are inserted first, so they are transitions ``[0, num_demos)``."""
+        return int(self.is_demo[: self.size].sum())
+
+    def sample(
+        self,
+        batch_size: int,
+        rng: np.random.Generator,
+        device: str | torch.device = "cpu",
+        demo_ratio: float | None = None,
+    ) -> Batch:
+        """``demo_ratio=None``: uniform over all transitions (demos included: the buffer starts with them).
+        Otherwise that fraction of the batch is drawn from the demos and the rest from online data."""
+        demos = self.num_demos
+        if demo_ratio is None or demos in (0, self.size):
+            idx = rng.integers(0, self.size, batch_size)
+        else:
+            n_demo = round(demo_ratio * batch_size)
+            idx = np.concatenate(
+                [rng.integers(0, demos, n_demo), rng.integers(demos, self.size, batch_size - n_demo)]
+            )
         k_obs = rng.integers(0, self.num_crops, batch_size)
         k_next = rng.integers(0, self.num_crops, batch_size)
         return Batch(
@@ -77,6 +97,7 @@ class ReplayBuffer:
             reward=torch.as_tensor(self.rewards[idx], device=device),
             next_obs=self._features(self.next_idx[idx], k_next, device),
             terminal=torch.as_tensor(self.terminals[idx], device=device),
+            is_demo=torch.as_tensor(self.is_demo[idx], device=device),
         )
 
     def _features(self, frames: np.ndarray, crops: np.ndarray, device) -> torch.Tensor:

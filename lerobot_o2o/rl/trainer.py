@@ -58,6 +58,10 @@ class TrainConfig:
     online_steps: int = 10_000  # env steps after the offline phase (the budget)
     batch_size: int = 256  # transitions per update
     num_crops: int = 4  # random crops encoded per stored frame (pixel mode)
+    # Deviation: fraction of every batch drawn from the demos once online data exists (RLPD-style
+    # symmetric sampling). None = uniform over the buffer (the paper), where 490 demo transitions are
+    # soon a small minority.
+    demo_ratio: float | None = 0.5
     seed: int = 0  # seeds torch, numpy, python and the env resets
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint_every: int = 2000  # env steps between checkpoints (and at the end of the offline phase)
@@ -191,9 +195,9 @@ class Trainer:
 
     # -- learning --------------------------------------------------------------------------------------
     def update(self, t: int) -> dict[str, float]:
-        b = self.buffer.sample(self.cfg.batch_size, self.rng, self.policy.config.device)
+        b = self.buffer.sample(self.cfg.batch_size, self.rng, self.policy.config.device, self.cfg.demo_ratio)
         loss, info = self.policy.td3_loss(
-            b.obs, b.action, b.reward, b.next_obs, b.terminal, bc_weight=self.schedule.bc_weight(t)
+            b.obs, b.action, b.reward, b.next_obs, b.terminal, self.schedule.bc_weight(t), is_demo=b.is_demo
         )
         if not math.isfinite(loss.item()):
             raise FloatingPointError(

@@ -54,6 +54,10 @@ class O2OTD3Config(PreTrainedConfig):
     # Deviation: clip TD targets to the range the rewards allow, [r_min, r_max] / (1 - gamma). Sparse
     # rewards in {-1, 0} put every true Q in [-1/(1-gamma), 0]; without the clip Q was seen going positive.
     clip_td_target: bool = True
+    # Deviation: the BC term pulls towards the *demonstrations'* actions only. Over the whole buffer
+    # (the paper's E_B), once online data outnumbers the 490 demo transitions the BC term mostly pulls the
+    # actor towards its own past actions, and the hand-over lost the offline skill (README).
+    bc_on_demos_only: bool = True
     reward_range: tuple[float, float] = (-1.0, 0.0)  # the env's sparse reward (0 at the goal, -1 otherwise)
     offline_steps: int = 5000  # N_off: TD3+BC updates on the demos
     transition_steps: int = 5000  # D_trans: bc_weight 1 -> 0 and exploration_scale 0 -> 1 over this window

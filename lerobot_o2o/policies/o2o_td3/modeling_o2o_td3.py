@@ -134,11 +134,13 @@ class O2OTD3Policy(PreTrainedPolicy):
         terminal: Tensor,
         bc_weight: float,
         valid: Tensor | None = None,
+        is_demo: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
         ``terminal`` marks true terminal states (no bootstrap); Fetch's time limit is not one. ``valid``
         masks out transitions without a real next observation (the last frame of a dataset episode).
+        ``is_demo`` marks demo transitions: with ``bc_on_demos_only`` the BC term averages over those alone.
         """
         cfg = self.config
         valid = torch.ones_like(reward) if valid is None else valid.float()
@@ -162,7 +164,11 @@ class O2OTD3Policy(PreTrainedPolicy):
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
             q_pi = functional_call(self.critic, frozen, (obs, pi))[0]
             lam = cfg.alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
-            bc = ((pi - action) ** 2).mean()
+            sq = ((pi - action) ** 2).mean(dim=-1)
+            if cfg.bc_on_demos_only and is_demo is not None:
+                bc = (sq * is_demo.float()).sum() / is_demo.float().sum().clamp(min=1.0)
+            else:
+                bc = sq.mean()
             actor_loss = -lam * q_pi.mean() + bc_weight * bc  # <- the O2O change: bc_weight(t)
             loss = loss + actor_loss
             info |= {"actor_loss": actor_loss.item(), "bc_mse": bc.item(), "lambda": lam}

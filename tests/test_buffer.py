@@ -1,0 +1,58 @@
+"""The replay buffer: frames shared by transitions, crop sampling, demo ratio, checkpoint round trip."""
+
+import numpy as np
+import pytest
+
+from lerobot_o2o.rl.buffer import ReplayBuffer
+
+
+def filled(demos=10, online=30, crops=3, feat=2, state=1):
+    buf = ReplayBuffer(
+        capacity=demos + online, num_crops=crops, feature_dim=feat, state_dim=state, action_dim=4
+    )
+    prev = buf.add_frame(np.zeros((crops, feat)), np.zeros(state))
+    for i in range(demos + online):
+        # frame i+1: crop k has features (i+1) * 10 + k, so samples reveal which frame and crop they came from
+        feats = np.stack([np.full(feat, (i + 1) * 10 + k) for k in range(crops)])
+        nxt = buf.add_frame(feats, np.full(state, i + 1))
+        buf.add_transition(prev, np.full(4, i, np.float32), -1.0, nxt, False, demo=i < demos)
+        prev = nxt
+    return buf
+
+
+def test_next_observation_is_the_following_frame_and_crops_are_drawn_independently():
+    buf = filled()
+    b = buf.sample(512, np.random.default_rng(0))
+    frame_obs, frame_next = b.obs[:, -1], b.next_obs[:, -1]  # the state column holds the frame number
+    assert (frame_next == frame_obs + 1).all()
+    crop_obs = b.obs[:, 0] - 10 * frame_obs
+    crop_next = b.next_obs[:, 0] - 10 * frame_next
+    crop_obs, crop_next = crop_obs[frame_obs > 0], crop_next[frame_obs > 0]
+    assert set(crop_obs.tolist()) == {0.0, 1.0, 2.0}
+    assert (crop_obs != crop_next).float().mean() > 0.5  # independent: equal only ~1/3 of the time
+
+
+def test_demo_ratio_fixes_the_share_of_demo_transitions():
+    buf = filled(demos=10, online=90)
+    b = buf.sample(200, np.random.default_rng(1), demo_ratio=0.5)
+    assert b.is_demo.sum().item() == 100
+    uniform = buf.sample(2000, np.random.default_rng(2))
+    assert 0.05 < uniform.is_demo.float().mean().item() < 0.15  # ~10 of 100 transitions
+
+
+def test_checkpoint_round_trip_and_mismatch():
+    buf = filled()
+    other = ReplayBuffer(capacity=40, num_crops=3, feature_dim=2, state_dim=1, action_dim=4)
+    other.load_state_dict(buf.state_dict())
+    rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
+    a, b = buf.sample(16, rng_a), other.sample(16, rng_b)
+    assert (a.obs == b.obs).all() and (a.action == b.action).all()
+    wrong = ReplayBuffer(capacity=40, num_crops=2, feature_dim=2, state_dim=1, action_dim=4)
+    with pytest.raises(ValueError, match="the config changed"):
+        wrong.load_state_dict(buf.state_dict())
+
+
+def test_full_buffer_says_so():
+    buf = filled(demos=1, online=0)
+    with pytest.raises(RuntimeError, match="replay buffer full"):
+        buf.add_transition(0, np.zeros(4), 0.0, 1, False)
