@@ -12,16 +12,10 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 def config_classes():
     from lerobot_o2o.rl.trainer import TrainConfig
+    from lerobot_o2o.scripts.pretrain import PretrainConfig
     from lerobot_o2o.scripts.record import RecordConfig
 
-    classes = {"record": RecordConfig, "o2o": TrainConfig}
-    try:
-        from lerobot_o2o.scripts.pretrain import PretrainConfig
-
-        classes["pretrain"] = PretrainConfig
-    except ImportError:
-        pass
-    return classes
+    return {"record": RecordConfig, "o2o": TrainConfig, "pretrain": PretrainConfig}
 
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*/*.json")), ids=lambda p: f"{p.parent.name}/{p.name}")

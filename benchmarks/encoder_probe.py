@@ -1,0 +1,368 @@
+"""How much true state do CURL features hold? Linear-probe R² per task x encoder x camera set, plus throughput.
+
+    python benchmarks/encoder_probe.py [--data_dir datasets] [--updates 1600] [--tasks reach push pick_and_place]
+        [--work_dir outputs/encoder_probe] [--out benchmarks/results/encoder_probe.json] [--force]
+        [--redo_throughput] [--curve reach [--curve_updates 1600 --curve_every 200]]
+
+For each task the probe is fitted on the frames of the task's two datasets (``<data_dir>/<task>_expert`` and
+``<task>_non_expert``: the same fitting set for every encoder) and scored on held-out episodes recorded here
+with other seeds (expert at seeds 50000+, non-expert at 60000+, ``--heldout_episodes`` each; cached under
+``--work_dir/heldout``). Encoders: CURL pretrained on the expert dataset, on the non-expert dataset, and the
+same network at its random initialisation; each with the three cameras (global, wrist, goal) and without the
+goal-aware view (global, wrist: a separate encoder). Targets: gripper xyz, block xyz (none in Reach), goal xyz,
+finger opening; ridge alpha chosen on an episode-wise validation split (lerobot_o2o.encoders.probe).
+
+Resumable: every finished cell is written to ``--out`` at once and skipped on the next run (``--force`` redoes
+them); pretrained encoders are kept under ``--work_dir/encoders`` and reused when their update count matches.
+Each cell records the updates it used, its pretraining time and the machine's load average (other jobs
+sharing the 2 cores slow pretraining down 2-3x).
+
+``--curve <task>`` also runs one default pretraining (three cameras, expert data, ``--curve_updates``) and
+probes it every ``--curve_every`` updates: held-out R² against updates, and the measured time of that run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import platform
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import torch
+
+import lerobot_o2o
+from lerobot_o2o.encoders import CurlConfig, CurlModel, FrozenEncoder
+from lerobot_o2o.encoders.augment import center_crop, random_crop
+from lerobot_o2o.encoders.dataset import Frames, load_frames
+from lerobot_o2o.encoders.pretrain import METRICS_NAME, pretrain, write_output
+from lerobot_o2o.encoders.probe import TARGETS, linear_probe, probe_targets
+
+CAMERA_SETS = {"gsi": ["global", "wrist", "goal"], "no_goal": ["global", "wrist"]}
+ENCODERS = ("expert", "non_expert", "random")
+HELDOUT_SEEDS = {"expert": 50000, "non_expert": 60000}
+
+
+def heldout_root(work_dir: Path, task: str, mode: str, episodes: int) -> Path:
+    from lerobot_o2o.data.record import RecordingSpec, record
+
+    root = work_dir / "heldout" / f"{task}_{mode}"
+    if not (root / "meta" / "info.json").is_file():
+        spec = RecordingSpec(task=task, mode=mode, num_episodes=episodes, seed=HELDOUT_SEEDS[mode])
+        record(spec, repo_id=f"lerobot_o2o/{task}_{mode}_heldout", root=root, overwrite=root.exists())
+    return root
+
+
+def concat(frames: list[Frames]) -> Frames:
+    offset, episodes = 0, []
+    for f in frames:  # keep episodes of different datasets distinct for the validation split
+        episodes.append(f.episode_index + offset)
+        offset = episodes[-1].max() + 1
+    return Frames(
+        images={c: torch.cat([f.images[c] for f in frames]) for c in frames[0].images},
+        episode_index=np.concatenate(episodes),
+        state=np.concatenate([f.state for f in frames]),
+        environment_state=np.concatenate([f.environment_state for f in frames]),
+        source=" + ".join(f.source for f in frames),
+    )
+
+
+def get_encoder(
+    task: str, source: str, cameras: list[str], updates: int, data_dir: Path, work_dir: Path, camset: str
+) -> tuple[FrozenEncoder, dict]:
+    """The encoder of one cell: pretrained (cached by folder) or at its random initialisation."""
+    config = CurlConfig(cameras=cameras, updates=updates)
+    if source == "random":
+        return FrozenEncoder(CurlModel(config).query_encoder.eval(), config), {"updates": 0}
+    folder = work_dir / "encoders" / f"{task}_{source}_{camset}"
+    metrics_file = folder / METRICS_NAME
+    if not (metrics_file.is_file() and json.loads(metrics_file.read_text())["updates"] == updates):
+        frames = load_frames(data_dir / f"{task}_{source}", cameras, config.image_size)
+        load = os.getloadavg()[0]
+        result = pretrain(config, frames.stacked(cameras), log_every=max(1, updates // 8))
+        data = {"source": frames.source, "episodes": frames.num_episodes, "frames": len(frames)}
+        data["load_average_at_start"] = load
+        write_output(result, folder, data=data, overwrite=True)
+    metrics = json.loads(metrics_file.read_text())
+    info = {
+        k: metrics[k] for k in ("updates", "final_loss", "final_accuracy", "seconds", "frames_per_second")
+    }
+    info["load_average_at_start"] = metrics["data"].get("load_average_at_start")
+    info["folder"] = str(folder)
+    return FrozenEncoder.from_pretrained(folder), info
+
+
+def features(encoder: FrozenEncoder, frames: Frames) -> np.ndarray:
+    return encoder.encode({c: frames.images[c] for c in encoder.cameras}).numpy()
+
+
+@dataclass
+class ProbeData:
+    """One task's probe frames: fitting set (its two datasets) and held-out test set (other seeds)."""
+
+    fit: Frames
+    test: Frames
+
+    def probe(self, encoder: FrozenEncoder) -> dict:
+        return linear_probe(
+            features(encoder, self.fit),
+            probe_targets(self.fit.state, self.fit.environment_state),
+            self.fit.episode_index,
+            features(encoder, self.test),
+            probe_targets(self.test.state, self.test.environment_state),
+        )
+
+
+def probe_curve(task: str, data: ProbeData, data_dir: Path, work_dir: Path, updates: int, every: int) -> dict:
+    """Held-out R² along one default (three-camera, expert-data) pretraining run, probed every ``every``
+    updates; also the run's own time (probing excluded) and its final encoder."""
+    config = CurlConfig(updates=updates)
+    frames = load_frames(data_dir / f"{task}_expert", config.cameras, config.image_size)
+    rows = [{"update": 0, **data.probe(FrozenEncoder(CurlModel(config).query_encoder.eval(), config))}]
+    probe_seconds = 0.0
+
+    def on_log(update: int, model: CurlModel) -> None:
+        nonlocal probe_seconds
+        start = time.perf_counter()
+        rows.append(
+            {"update": update, **data.probe(FrozenEncoder(copy.deepcopy(model.query_encoder), config))}
+        )
+        probe_seconds += time.perf_counter() - start
+        print(f"{task} curve, update {update}: R² { ({t: rows[-1][t]['r2'] for t in TARGETS}) }", flush=True)
+
+    load = os.getloadavg()[0]
+    result = pretrain(config, frames.stacked(config.cameras), log_every=every, on_log=on_log)
+    for row, logged in zip(rows[1:], result.history, strict=True):
+        row.update(loss=logged["loss"], accuracy=logged["accuracy"])
+    folder = work_dir / "encoders" / f"{task}_expert_gsi_curve"
+    write_output(result, folder, data={"source": frames.source, "frames": len(frames)}, overwrite=True)
+    return {
+        "updates": updates,
+        "rows": rows,
+        "pretrain_seconds": round(result.seconds - probe_seconds, 1),
+        "load_average_at_start": load,
+        "load_average_at_end": os.getloadavg()[0],
+        "folder": str(folder),
+    }
+
+
+def throughput(cameras: list[str], views: str = "stacked", repeats: int = 7) -> dict:
+    """Frozen inference (batch 256, batch 1) and one batch-128 pretraining update, timed alone.
+
+    Medians, and the fastest repeat (``*_min``: the closest to an otherwise idle machine when other jobs
+    share the cores)."""
+    config = CurlConfig(cameras=cameras, views=views)
+    model = CurlModel(config)
+    encoder = FrozenEncoder(model.query_encoder, config)
+    images = {c: torch.randint(0, 256, (256, 3, 100, 100), dtype=torch.uint8) for c in cameras}
+    one = {c: v[0].permute(1, 2, 0).numpy() for c, v in images.items()}
+
+    def timed(fn, n=repeats) -> list[float]:
+        fn()
+        times = []
+        for _ in range(n):
+            start = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - start)
+        return times
+
+    batch_s = timed(lambda: encoder.encode(images))
+    single_s = timed(lambda: encoder.encode(one), n=50)
+    stacked = torch.cat([images[c][:128] for c in cameras], dim=1)
+    generator = torch.Generator().manual_seed(0)
+    optimizer = torch.optim.Adam(model.optim_params(), lr=1e-3, fused=True)
+    parts: dict[str, list[float]] = {"crops": [], "forward": [], "backward": [], "adam_ema": []}
+    for _ in range(repeats + 1):
+        t0 = time.perf_counter()
+        q, k = random_crop(stacked, 84, generator), random_crop(stacked, 84, generator)
+        t1 = time.perf_counter()
+        loss, _ = model.loss(q, k)
+        t2 = time.perf_counter()
+        optimizer.zero_grad()
+        loss.backward()
+        t3 = time.perf_counter()
+        optimizer.step()
+        model.update_key_encoder()
+        t4 = time.perf_counter()
+        for name, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+            parts[name].append(dt)
+    update_ms = {name: 1000 * statistics.median(v[1:]) for name, v in parts.items()}
+    totals = [sum(step) for step in zip(*(v[1:] for v in parts.values()), strict=True)]
+    update_s, update_min_s = statistics.median(totals), min(totals)
+    return {
+        "cameras": cameras,
+        "views": views,
+        "inference_frames_per_s_batch256": 256 / statistics.median(batch_s),
+        "inference_frames_per_s_batch256_min": 256 / min(batch_s),
+        "inference_ms_batch1": 1000 * statistics.median(single_s),
+        "inference_ms_batch1_min": 1000 * min(single_s),
+        "center_crop_ms_batch128": 1000
+        * statistics.median(timed(lambda: center_crop(stacked, 84).contiguous())),
+        "update_ms": update_ms,
+        "update_ms_total": 1000 * update_s,
+        "update_ms_total_min": 1000 * update_min_s,
+        "pretrain_frames_per_s": 128 / update_s,
+        "pretrain_frames_per_s_min": 128 / update_min_s,
+        "default_run_minutes_estimate": 1600 * update_s / 60,
+        "default_run_minutes_estimate_min": 1600 * update_min_s / 60,
+        "load_average": os.getloadavg()[0],
+    }
+
+
+def markdown(results: dict) -> str:
+    lines = [
+        "| task | cameras | encoder | updates | R² gripper | R² block | R² goal | R² fingers | final acc |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, cell in results["cells"].items():
+        task, camset, source = key.split("/")
+        r2 = ["-" if cell["probe"][t]["r2"] is None else f"{cell['probe'][t]['r2']:.3f}" for t in TARGETS]
+        acc = cell["encoder"].get("final_accuracy")
+        lines.append(
+            f"| {task} | {'+'.join(CAMERA_SETS[camset])} | {source} | {cell['encoder']['updates']} | "
+            + " | ".join(r2)
+            + f" | {'-' if acc is None else f'{acc:.2f}'} |"
+        )
+    return "\n".join(lines)
+
+
+def curves_markdown(curves: dict) -> str:
+    lines = []
+    for key, curve in curves.items():
+        lines += [
+            f"{key}, held-out R² along one run ({curve['pretrain_seconds']:.0f} s for {curve['updates']} updates, "
+            f"probing excluded; load average {curve['load_average_at_start']:.1f} at start):",
+            "",
+            "| updates | loss | acc | R² gripper | R² block | R² goal | R² fingers |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for row in curve["rows"]:
+            r2 = ["-" if row[t]["r2"] is None else f"{row[t]['r2']:.3f}" for t in TARGETS]
+            loss = f"{row['loss']:.3f}" if "loss" in row else "-"
+            acc = f"{row['accuracy']:.2f}" if "accuracy" in row else "-"
+            lines.append(f"| {row['update']} | {loss} | {acc} | " + " | ".join(r2) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def throughput_markdown(rows: dict) -> str:
+    lines = [
+        "| encoder input | update ms (median / min) | pretrain frames/s | 1600 updates, min | "
+        "inference frames/s (batch 256) | inference ms (batch 1) | load avg |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        lines.append(
+            f"| {name} ({r.get('views', 'stacked')}) | {r['update_ms_total']:.0f} / {r['update_ms_total_min']:.0f} | "
+            f"{r['pretrain_frames_per_s']:.0f} | {r['default_run_minutes_estimate']:.1f} | "
+            f"{r['inference_frames_per_s_batch256']:.0f} | {r['inference_ms_batch1']:.1f} | {r['load_average']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data_dir", default="datasets", help="folder holding <task>_<mode> datasets")
+    parser.add_argument("--tasks", nargs="*", default=["reach", "push", "pick_and_place"])
+    parser.add_argument("--updates", type=int, default=1600, help="CURL updates per pretrained encoder")
+    parser.add_argument("--heldout_episodes", type=int, default=5, help="held-out episodes per mode")
+    parser.add_argument("--work_dir", default="outputs/encoder_probe")
+    parser.add_argument("--out", default="benchmarks/results/encoder_probe.json")
+    parser.add_argument("--curve", nargs="*", default=[], help="tasks to probe along one default run")
+    parser.add_argument("--curve_updates", type=int, default=1600, help="updates of the --curve run")
+    parser.add_argument("--curve_every", type=int, default=200, help="probe every N updates of it")
+    parser.add_argument("--force", action="store_true", help="redo cells that already have a result")
+    parser.add_argument(
+        "--redo_throughput", action="store_true", help="re-time throughput (e.g. on a quiet machine)"
+    )
+    args = parser.parse_args()
+    import logging
+
+    import datasets
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    datasets.disable_progress_bars()  # LeRobot's per-load "Map" bars would drown the pretraining logs
+    data_dir, work_dir, out = Path(args.data_dir), Path(args.work_dir), Path(args.out)
+
+    results = json.loads(out.read_text()) if out.is_file() else {}
+    results.update(
+        machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        torch=torch.__version__,
+        torch_threads=torch.get_num_threads(),
+        lerobot_o2o=lerobot_o2o.__version__,
+        data_dir=str(data_dir),
+        heldout={m: f"{args.heldout_episodes} episodes from seed {s}" for m, s in HELDOUT_SEEDS.items()},
+    )
+    results.setdefault("cells", {})
+
+    def save() -> None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(results, indent=2) + "\n")
+        tmp.replace(out)  # atomic: an interrupted run never leaves a half-written file
+
+    if "gsi_per_view" not in results.get("throughput", {}) or args.force or args.redo_throughput:
+        results["throughput"] = {name: throughput(cams) for name, cams in CAMERA_SETS.items()}
+        results["throughput"]["gsi_per_view"] = throughput(CAMERA_SETS["gsi"], views="per_view", repeats=3)
+        save()
+        print(json.dumps(results["throughput"], indent=2), flush=True)
+
+    def probe_data(task: str) -> ProbeData:
+        cams = CAMERA_SETS["gsi"]
+        fit = concat([load_frames(data_dir / f"{task}_{m}", cams, 100) for m in HELDOUT_SEEDS])
+        heldout = [heldout_root(work_dir, task, m, args.heldout_episodes) for m in HELDOUT_SEEDS]
+        return ProbeData(fit, concat([load_frames(root, cams, 100) for root in heldout]))
+
+    for task in args.tasks:
+        todo = [
+            (camset, source)
+            for camset in CAMERA_SETS
+            for source in ENCODERS
+            if args.force or f"{task}/{camset}/{source}" not in results["cells"]
+        ]
+        if not todo:
+            continue
+        data = probe_data(task)
+        for camset, source in todo:
+            start = time.perf_counter()
+            encoder, info = get_encoder(
+                task, source, CAMERA_SETS[camset], args.updates, data_dir, work_dir, camset
+            )
+            probe = data.probe(encoder)
+            key = f"{task}/{camset}/{source}"
+            results["cells"][key] = {
+                "encoder": info,
+                "probe": probe,
+                "fit_frames": len(data.fit),
+                "test_frames": len(data.test),
+                "cell_seconds": round(time.perf_counter() - start, 1),
+            }
+            save()
+            r2 = {t: probe[t]["r2"] for t in TARGETS}
+            print(f"{key}: updates {info['updates']}, R² {r2}", flush=True)
+
+    for task in args.curve:
+        key = f"{task}/gsi/expert"
+        previous = results.get("curves", {}).get(key, {})
+        if previous.get("updates") == args.curve_updates and not args.force:
+            continue
+        results.setdefault("curves", {})[key] = probe_curve(
+            task, probe_data(task), data_dir, work_dir, args.curve_updates, args.curve_every
+        )
+        save()
+
+    print("\n" + markdown(results))
+    print("\n" + curves_markdown(results.get("curves", {})))
+    print(throughput_markdown(results["throughput"]))
+    print(f"\nwrote {out}")
+
+
+if __name__ == "__main__":
+    main()

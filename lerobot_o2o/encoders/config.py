@@ -1,0 +1,80 @@
+"""`CurlConfig`: everything that defines a CURL encoder and how it is pretrained.
+
+Defaults are the FERM/CURL reference values (PAPER.md), except ``feature_dim`` = 256 (the paper's state size;
+FERM uses 50). The config is saved as the checkpoint's ``config.json``, so a loaded encoder knows its cameras,
+its input size and its architecture.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from lerobot_o2o.envs import CAMERA_NAMES, check_cameras
+
+VIEW_COMBINATIONS = ("stacked", "per_view")
+
+
+@dataclass
+class CurlConfig:
+    # -- input -------------------------------------------------------------------------------------
+    # Views fed to the encoder, in this order (their channels are stacked in this order).
+    # ["global", "wrist"] is the no-GSI ablation (no goal-aware camera).
+    cameras: list[str] = field(default_factory=lambda: list(CAMERA_NAMES))
+    image_size: int = 100  # square size of the images the encoder is given (the rendered / recorded size)
+    crop_size: int = 84  # square crop fed to the CNN: random during pretraining, centred at inference
+    # -- architecture (FERM/CURL PixelEncoder) --------------------------------------------------------
+    # "stacked": the views' RGB channels are stacked into one 3V-channel image, one CNN (FERM; 2.5 ms per
+    # frame, 0.45 s per batch-128 update on 2 CPU cores). "per_view": one shared CNN trunk per view, outputs
+    # concatenated before the linear layer (2.7x the forward cost, 4.3x the update cost: see CALIBRATION.md).
+    views: str = "stacked"
+    feature_dim: int = 256  # size of the encoded state (the paper's 256; FERM's default is 50)
+    num_filters: int = 32  # channels of every conv layer
+    num_layers: int = 4  # 3x3 conv layers; the first has stride 2, the rest stride 1
+    # -- contrastive pretraining ----------------------------------------------------------------------
+    # Key-encoder EMA rate per update: k <- (1 - tau) k + tau q. FERM's encoder_tau (0.05, with
+    # --warmup_cpc_ema) for its 1600 CURL warm-up updates; CURL's SAC runs use 0.05 every 2nd step.
+    key_encoder_tau: float = 0.05
+    lr: float = 1e-3  # Adam learning rate for the query encoder and W (FERM/CURL encoder_lr)
+    batch_size: int = 128  # frames per update; the other B-1 frames of the batch are each anchor's negatives
+    updates: int = 1600  # contrastive updates (FERM's --warmup_cpc 1600)
+    seed: int = 0  # seeds the initial weights, the batch sampling and the crops
+
+    def __post_init__(self):
+        self.cameras = list(check_cameras(self.cameras))
+        if self.crop_size < 16:
+            raise ValueError(f"crop_size={self.crop_size} is too small for the 4-layer CNN: use >= 16 (84)")
+        if self.image_size < self.crop_size:
+            raise ValueError(
+                f"image_size={self.image_size} is smaller than crop_size={self.crop_size}: the encoder crops "
+                f"{self.crop_size} px out of each image, so use image_size >= crop_size (default 100 -> 84)"
+            )
+        if self.views not in VIEW_COMBINATIONS:
+            raise ValueError(f"views={self.views!r}: choose one of {', '.join(VIEW_COMBINATIONS)}")
+        for name in ("feature_dim", "num_filters", "num_layers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.batch_size < 2:
+            raise ValueError(f"batch_size={self.batch_size}: InfoNCE needs >= 2 frames per batch (negatives)")
+        if self.updates < 0:
+            raise ValueError(f"updates={self.updates} must be >= 0")
+        if not 0.0 <= self.key_encoder_tau <= 1.0:
+            raise ValueError(f"key_encoder_tau={self.key_encoder_tau} must be in [0, 1]")
+
+    @property
+    def in_channels(self) -> int:
+        """Channels of the stacked input: 3 per camera."""
+        return 3 * len(self.cameras)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "curl", **dataclasses.asdict(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> CurlConfig:
+        data = {k: v for k, v in data.items() if k != "type"}
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown CurlConfig fields {unknown}: expected a subset of {sorted(known)}")
+        return cls(**data)

@@ -1,0 +1,158 @@
+"""The CURL model: a FERM/CURL pixel encoder, its momentum key encoder and the bilinear InfoNCE objective.
+
+* :class:`PixelEncoder` — 3x3 convs (``num_filters`` channels, strides 2,1,1,...) + Linear + LayerNorm, from the
+  stacked views of one time step (``3V`` x crop x crop) to a ``feature_dim`` state. No tanh after the LayerNorm:
+  FERM/CURL build their encoders with ``output_logits=True``.
+* :class:`CurlModel` — query encoder (trained), key encoder (an EMA copy, no gradient), and the learned matrix W
+  of the similarity ``q^T W k``. The positive of each anchor is the other crop of the same frame, the negatives
+  the other frames of the batch (Laskin et al. 2020, Alg. 1).
+* :class:`CameraEncoder` — a :class:`PixelEncoder` behind the camera-dict interface the rest of the project
+  uses (select and stack the configured views, crop, encode); what policies fine-tune.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from lerobot_o2o.encoders import augment
+from lerobot_o2o.encoders.config import CurlConfig
+from lerobot_o2o.encoders.views import stack_views
+
+
+def _orthogonal_init(module: nn.Module) -> None:
+    """FERM/CURL's init: orthogonal Linear weights, delta-orthogonal convs (only the kernel centre is set)."""
+    if isinstance(module, nn.Linear):
+        nn.init.orthogonal_(module.weight)
+        nn.init.zeros_(module.bias)
+    elif isinstance(module, nn.Conv2d):
+        nn.init.zeros_(module.weight)
+        nn.init.zeros_(module.bias)
+        mid = module.weight.shape[2] // 2
+        nn.init.orthogonal_(module.weight[:, :, mid, mid], nn.init.calculate_gain("relu"))
+
+
+class PixelEncoder(nn.Module):
+    """Stacked views ``(B, 3V, S, S)`` -> ``(B, feature_dim)``.
+
+    Input: ``uint8`` in [0, 255] or float in [0, 1] (the dtype decides, never the values).
+    ``views="per_view"`` runs one shared conv trunk on each 3-channel view and concatenates the feature maps
+    before the linear layer (same parameter count in the convs, ``V`` times the linear input).
+    """
+
+    def __init__(self, config: CurlConfig):
+        super().__init__()
+        self.per_view = config.views == "per_view"
+        self.num_views = len(config.cameras)
+        in_channels = 3 if self.per_view else config.in_channels
+        layers: list[nn.Module] = [nn.Conv2d(in_channels, config.num_filters, 3, stride=2)]
+        for _ in range(config.num_layers - 1):
+            layers.append(nn.Conv2d(config.num_filters, config.num_filters, 3, stride=1))
+        self.convs = nn.ModuleList(layers)
+        side = (config.crop_size - 3) // 2 + 1 - 2 * (config.num_layers - 1)  # 84 -> 41 -> 39 -> 37 -> 35
+        if side < 1:
+            raise ValueError(
+                f"crop_size={config.crop_size} is too small for {config.num_layers} conv layers: "
+                "use a larger crop or fewer layers"
+            )
+        flat = config.num_filters * side * side * (self.num_views if self.per_view else 1)
+        self.fc = nn.Linear(flat, config.feature_dim)
+        self.ln = nn.LayerNorm(config.feature_dim)
+        self.apply(_orthogonal_init)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
+        batch = x.shape[0]
+        if self.per_view:
+            x = x.reshape(batch * self.num_views, 3, *x.shape[-2:])
+        for conv in self.convs:
+            x = torch.relu(conv(x))
+        return self.ln(self.fc(x.reshape(batch, -1)))
+
+
+class CurlModel(nn.Module):
+    """Query/key encoders + bilinear W; see the module docstring. Built deterministically from ``config.seed``."""
+
+    def __init__(self, config: CurlConfig):
+        super().__init__()
+        self.config = config
+        with torch.random.fork_rng(devices=[]):  # seeded init, without touching the caller's RNG
+            torch.manual_seed(config.seed)
+            self.query_encoder = PixelEncoder(config)
+            # CURL initialises W uniformly in [0, 1).
+            self.W = nn.Parameter(torch.rand(config.feature_dim, config.feature_dim))
+        self.key_encoder = copy.deepcopy(self.query_encoder).requires_grad_(False)
+
+    def compute_logits(self, z_query: torch.Tensor, z_key: torch.Tensor) -> torch.Tensor:
+        """``(B, B)`` similarities ``q_i^T W k_j``; the row max is subtracted (stable, same softmax)."""
+        logits = z_query @ (self.W @ z_key.T)
+        return logits - logits.max(dim=1, keepdim=True).values
+
+    def loss(self, query_crops: torch.Tensor, key_crops: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """InfoNCE of two crops of the same B frames: (loss, contrastive accuracy).
+
+        Accuracy is the fraction of anchors whose most similar key is their own positive (chance: 1/B).
+        """
+        z_query = self.query_encoder(query_crops)
+        with torch.no_grad():
+            z_key = self.key_encoder(key_crops)
+        logits = self.compute_logits(z_query, z_key)
+        labels = torch.arange(logits.shape[0], device=logits.device)
+        accuracy = (logits.detach().argmax(dim=1) == labels).float().mean()
+        return F.cross_entropy(logits, labels), accuracy
+
+    @torch.no_grad()
+    def update_key_encoder(self, tau: float | None = None) -> None:
+        """Momentum update, parameter-wise: ``k <- (1 - tau) k + tau q`` (``tau`` default: the config's)."""
+        tau = self.config.key_encoder_tau if tau is None else tau
+        keys = list(self.key_encoder.parameters())
+        queries = list(self.query_encoder.parameters())
+        torch._foreach_mul_(keys, 1.0 - tau)
+        torch._foreach_add_(keys, queries, alpha=tau)
+
+    def optim_params(self) -> list[nn.Parameter]:
+        """What the contrastive loss trains: the query encoder and W (the key encoder only follows by EMA)."""
+        return [*self.query_encoder.parameters(), self.W]
+
+
+class CameraEncoder(nn.Module):
+    """``{camera: image}`` -> ``(..., feature_dim)`` with a :class:`PixelEncoder`; trainable like any module.
+
+    Images: ``uint8`` (or float in [0, 1]) shaped ``(..., H, W, 3)`` or ``(..., 3, H, W)``, H = W =
+    ``config.image_size``; cameras the encoder was not trained on are ignored. The configured views are
+    stacked, then centre-cropped (default) or randomly cropped (``random_crop=True``, an independent crop
+    per sample, the augmentation RL uses) to ``config.crop_size``.
+    """
+
+    def __init__(self, config: CurlConfig, encoder: PixelEncoder | None = None):
+        super().__init__()
+        self.config = config
+        self.encoder = encoder if encoder is not None else PixelEncoder(config)
+
+    @property
+    def feature_dim(self) -> int:
+        return self.config.feature_dim
+
+    def forward(
+        self,
+        images: Mapping[str, torch.Tensor],
+        random_crop: bool = False,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        device = next(self.encoder.parameters()).device
+        stacked = stack_views(images, self.config.cameras, self.config.image_size).to(device)
+        return self.encode_stacked(stacked, random_crop=random_crop, generator=generator)
+
+    def encode_stacked(
+        self, stacked: torch.Tensor, random_crop: bool = False, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """Like :meth:`forward`, from views already stacked by :func:`stack_views`: ``(..., 3V, H, W)``."""
+        lead = stacked.shape[:-3]
+        flat = stacked.reshape(-1, *stacked.shape[-3:])
+        size = self.config.crop_size
+        crops = augment.random_crop(flat, size, generator) if random_crop else augment.center_crop(flat, size)
+        return self.encoder(crops).reshape(*lead, self.config.feature_dim)

@@ -1,0 +1,234 @@
+"""CURL pretraining on in-memory frames, and the output folder it writes.
+
+One update (Laskin et al. 2020, Alg. 1; FERM's ``--warmup_cpc``): draw ``batch_size`` distinct frames, take two
+independent random crops of each (query and key), InfoNCE over the batch with the bilinear similarity, one
+Adam step on the query encoder and W, then the key encoder's EMA step. Deterministic for a given seed, device
+and thread count (a ``torch.Generator`` drives the sampling and the crops; the weights are seeded).
+
+FERM steps the encoder with two Adam optimizers on the same gradient (``encoder_optimizer`` and
+``cpc_optimizer``); here one Adam holds the query encoder and W, which is what that pair amounts to up to the
+doubled step on the encoder.
+
+Measured on 2 CPU cores (torch 2.11, 2 threads), one default update (batch 128, three stacked views): crops
+7 ms, query + key forward 180-230 ms, backward 200-300 ms, Adam (fused) + EMA 9 ms: ~0.45-0.55 s alone on the
+machine, 1.2-1.8 s while other jobs share the cores.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from lerobot_o2o.encoders.augment import random_crop
+from lerobot_o2o.encoders.checkpoint import save_encoder
+from lerobot_o2o.encoders.config import CurlConfig
+from lerobot_o2o.encoders.model import CurlModel
+
+log = logging.getLogger(__name__)
+
+TRAIN_CONFIG_NAME = "train_config.json"
+METRICS_NAME = "metrics.json"
+CARD_NAME = "README.md"
+
+
+@dataclass
+class PretrainResult:
+    model: CurlModel
+    config: CurlConfig
+    history: list[dict[str, float]] = field(default_factory=list)  # one row per log window
+    seconds: float = 0.0  # wall time of the updates (data loading excluded)
+    num_frames: int = 0
+
+    @property
+    def final(self) -> dict[str, float]:
+        """Loss / accuracy averaged over the last log window (NaN before any update)."""
+        return self.history[-1] if self.history else {"loss": math.nan, "accuracy": math.nan}
+
+    def final_or_none(self, name: str) -> float | None:
+        """``final[name]``, None (JSON null) when no update ran."""
+        return self.final[name] if self.history else None
+
+    @property
+    def frames_per_second(self) -> float:
+        """Frames (each: all views, two crops) through one update, per second."""
+        updates = self.history[-1]["update"] if self.history else 0
+        return updates * self.config.batch_size / self.seconds if updates else 0.0
+
+
+def resolve_device(device: str) -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def pretrain(
+    config: CurlConfig,
+    frames: torch.Tensor,
+    *,
+    log_every: int = 100,
+    device: str = "cpu",
+    progress: bool = True,
+    on_log: Callable[[int, CurlModel], None] | None = None,
+) -> PretrainResult:
+    """Train a :class:`CurlModel` on ``frames`` = uint8 ``(N, 3V, image_size, image_size)`` (stacked views).
+
+    ``on_log(update, model)`` is called after each log (e.g. to probe the encoder along the way); the model is
+    in train mode and must be left unchanged.
+    """
+    from tqdm import tqdm
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    expected = (config.in_channels, config.image_size, config.image_size)
+    if frames.dim() != 4 or tuple(frames.shape[1:]) != expected:
+        raise ValueError(
+            f"expected stacked frames shaped (N, {', '.join(map(str, expected))}) for cameras {config.cameras}, "
+            f"found {tuple(frames.shape)}"
+        )
+    if frames.dtype != torch.uint8:
+        raise ValueError(f"expected uint8 frames, found {frames.dtype}")
+    num_frames = frames.shape[0]
+    if num_frames < config.batch_size:
+        raise ValueError(
+            f"the dataset has {num_frames} frames, fewer than batch_size={config.batch_size}: every frame of a "
+            "batch must be distinct (the others are its negatives); lower --curl.batch_size"
+        )
+    dev = resolve_device(device)
+    frames = frames.to(dev)
+    model = CurlModel(config).to(dev)
+    model.train()
+    optimizer = torch.optim.Adam(model.optim_params(), lr=config.lr, fused=dev.type in ("cpu", "cuda"))
+    generator = torch.Generator(device=dev).manual_seed(config.seed)
+
+    result = PretrainResult(model, config, num_frames=num_frames)
+    window_loss, window_acc, window_n = 0.0, 0.0, 0
+    start = time.perf_counter()
+    bar = tqdm(range(1, config.updates + 1), desc="curl pretrain", unit="upd", disable=not progress)
+    with logging_redirect_tqdm():
+        for update in bar:
+            index = torch.randperm(num_frames, generator=generator, device=dev)[: config.batch_size]
+            batch = frames[index]
+            query = random_crop(batch, config.crop_size, generator)
+            key = random_crop(batch, config.crop_size, generator)
+            loss, accuracy = model.loss(query, key)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            model.update_key_encoder()
+
+            window_loss += loss.item()
+            window_acc += accuracy.item()
+            window_n += 1
+            if update % log_every == 0 or update == config.updates:
+                row = {
+                    "update": update,
+                    "loss": window_loss / window_n,
+                    "accuracy": window_acc / window_n,
+                    "seconds": time.perf_counter() - start,
+                }
+                result.history.append(row)
+                bar.set_postfix(loss=f"{row['loss']:.3f}", acc=f"{row['accuracy']:.2f}")
+                log.info(
+                    "update %d/%d: loss %.4f, contrastive accuracy %.3f (chance %.3f), %.2f s/update",
+                    update,
+                    config.updates,
+                    row["loss"],
+                    row["accuracy"],
+                    1 / config.batch_size,
+                    row["seconds"] / update,
+                )
+                window_loss, window_acc, window_n = 0.0, 0.0, 0
+                if on_log is not None:
+                    on_log(update, model)
+    result.seconds = time.perf_counter() - start
+    model.eval()
+    return result
+
+
+def write_output(
+    result: PretrainResult,
+    output_dir: str | Path,
+    *,
+    train_config: dict[str, Any] | None = None,
+    data: dict[str, Any] | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write the encoder folder atomically: built in a hidden sibling, renamed into place when complete.
+
+    Contents: ``model.safetensors`` + ``config.json`` (the encoder), ``README.md`` (card), ``metrics.json``
+    (the loss / accuracy log), ``train_config.json`` (the full resolved run config, when given).
+    """
+    output_dir = Path(output_dir)
+    check_output_dir(output_dir, overwrite)
+    partial = output_dir.parent / f".{output_dir.name}.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    output_dir.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        save_encoder(result.model.query_encoder, result.config, partial)
+        metrics = {
+            "updates": result.config.updates,
+            "final_loss": result.final_or_none("loss"),
+            "final_accuracy": result.final_or_none("accuracy"),
+            "seconds": round(result.seconds, 2),
+            "frames_per_second": result.frames_per_second,
+            "num_frames": result.num_frames,
+            "torch_threads": torch.get_num_threads(),
+            "history": result.history,
+            "data": data or {},
+        }
+        (partial / METRICS_NAME).write_text(json.dumps(metrics, indent=2) + "\n")
+        if train_config is not None:
+            (partial / TRAIN_CONFIG_NAME).write_text(json.dumps(train_config, indent=2) + "\n")
+        (partial / CARD_NAME).write_text(model_card(result, data or {}))
+        if output_dir.exists():
+            trash = output_dir.parent / f".{output_dir.name}.old"
+            shutil.rmtree(trash, ignore_errors=True)
+            output_dir.rename(trash)
+            partial.rename(output_dir)
+            shutil.rmtree(trash)
+        else:
+            partial.rename(output_dir)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    return output_dir
+
+
+def check_output_dir(output_dir: Path, overwrite: bool) -> None:
+    if output_dir.exists() and not overwrite:
+        raise FileExistsError(
+            f"output folder {output_dir} already exists: pass --overwrite=true to replace it, "
+            "or choose another --output_dir"
+        )
+
+
+def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
+    cfg = result.config
+    final = result.final
+    tags = "\n".join(f"- {t}" for t in ["lerobot-o2o", "curl", "contrastive", "fetch", "robotics"])
+    return (
+        f"---\nlicense: apache-2.0\nlibrary_name: lerobot-o2o\ntags:\n{tags}\n---\n\n"
+        "# CURL encoder (lerobot-o2o)\n\n"
+        f"A FERM/CURL pixel encoder ({cfg.num_layers} conv layers 3x3x{cfg.num_filters}, strides 2,1,1,..., "
+        f"Linear + LayerNorm) mapping the views {', '.join(cfg.cameras)} ({cfg.views} into one CNN, "
+        f"{cfg.crop_size}x{cfg.crop_size} crops of {cfg.image_size}x{cfg.image_size} images) to a "
+        f"{cfg.feature_dim}-d state, pretrained with CURL's contrastive objective.\n\n"
+        f"- data: {data.get('source', '?')}: {data.get('episodes', '?')} episodes, {result.num_frames} frames\n"
+        f"- training: {cfg.updates} updates, batch {cfg.batch_size}, Adam lr {cfg.lr}, key-encoder EMA "
+        f"tau {cfg.key_encoder_tau}, seed {cfg.seed}\n"
+        f"- final loss {final['loss']:.4f}, contrastive accuracy {final['accuracy']:.3f} "
+        f"(chance {1 / cfg.batch_size:.3f}; mean over the last log window)\n"
+        f"- time: {result.seconds:.0f} s on {torch.get_num_threads()} torch threads "
+        f"({result.frames_per_second:.0f} frames/s)\n\n"
+        "## Use\n\n```python\nfrom lerobot_o2o.encoders import FrozenEncoder\n\n"
+        'encoder = FrozenEncoder.from_pretrained("<this folder or repo id>")\n'
+        'state = encoder.encode(obs["pixels"])  # {camera: uint8 (H, W, 3)} -> float32 (feature_dim,)\n```\n'
+    )

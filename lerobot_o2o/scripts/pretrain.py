@@ -1,0 +1,101 @@
+"""``lerobot-o2o-pretrain``: pretrain a CURL encoder on the frames of a LeRobot dataset.
+
+Examples::
+
+    lerobot-o2o-pretrain --config_path=configs/pretrain/reach.json
+    lerobot-o2o-pretrain --dataset.root=datasets/push_expert --output_dir=outputs/encoders/push_expert
+    lerobot-o2o-pretrain --dataset.root=datasets/push_expert --curl.cameras='[global,wrist]'   # no GSI view
+    lerobot-o2o-pretrain --dataset.repo_id=lerobot_o2o/reach_expert --push_to_hub=true --repo_id=me/curl_reach
+
+Writes ``--output_dir`` (atomically: a hidden sibling renamed into place once complete) with the encoder
+(``model.safetensors`` + ``config.json``), a ``README.md`` card, ``metrics.json`` (the loss / contrastive
+accuracy log) and ``train_config.json`` (this run's full config; ``--config_path`` accepts it to rerun).
+Load it with ``FrozenEncoder.from_pretrained(<folder or repo id>)``. Bad input (a camera the dataset lacks,
+images of another size, image_size < crop_size, an existing output folder) stops with one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot_o2o.encoders.config import CurlConfig
+from lerobot_o2o.envs import CAMERA_NAMES
+from lerobot_o2o.scripts.cli import run_cli
+
+
+@dataclass
+class DatasetInputConfig:
+    repo_id: str | None = None  # "<ns>/<name>" on the Hub; downloaded unless --dataset.root holds it already
+    root: str | None = None  # local dataset folder (e.g. datasets/reach_expert); works offline
+    revision: str | None = None  # Hub revision (branch, tag, commit) when downloading
+
+
+@dataclass
+class PretrainConfig:
+    dataset: DatasetInputConfig = field(default_factory=DatasetInputConfig)
+    curl: CurlConfig = field(default_factory=CurlConfig)  # cameras, sizes, architecture, updates, lr, seed
+    output_dir: str | None = None  # default: outputs/encoders/<dataset name>[_<cameras> when not all three]
+    overwrite: bool = False  # replace an existing --output_dir (atomically, once the new one is complete)
+    log_every: int = 100  # log loss and contrastive accuracy (averaged over the window) every N updates
+    device: str = "cpu"  # cpu | cuda | auto (cuda when available)
+    push_to_hub: bool = False  # upload the output folder to the Hub model repo --repo_id once written
+    repo_id: str | None = None  # "<ns>/<name>" model repo for --push_to_hub
+    private: bool | None = None  # visibility of a repo the push creates (None: the Hub's default)
+
+    def __post_init__(self):
+        if self.dataset.repo_id is None and self.dataset.root is None:
+            raise ValueError(
+                "no dataset given: pass --dataset.root=<folder> (e.g. datasets/reach_expert) "
+                "and/or --dataset.repo_id=<ns/name>"
+            )
+        if self.push_to_hub and not self.repo_id:
+            raise ValueError("--push_to_hub=true needs the model repo: pass --repo_id=<namespace>/<name>")
+        if self.log_every < 1:
+            raise ValueError(f"log_every={self.log_every} must be >= 1")
+        if self.output_dir is None:
+            name = Path(self.dataset.root).name if self.dataset.root else self.dataset.repo_id.split("/")[-1]
+            if self.curl.cameras != list(CAMERA_NAMES):
+                name += "_" + "_".join(self.curl.cameras)
+            self.output_dir = str(Path("outputs") / "encoders" / name)
+
+
+def run(cfg: PretrainConfig) -> Path:
+    from lerobot_o2o.encoders.dataset import load_frames, open_dataset
+    from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
+
+    check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything
+    dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
+    frames = load_frames(dataset, cfg.curl.cameras, cfg.curl.image_size)
+    result = pretrain(cfg.curl, frames.stacked(cfg.curl.cameras), log_every=cfg.log_every, device=cfg.device)
+    data = {
+        "source": frames.source,
+        "repo_id": dataset.repo_id,
+        "root": str(dataset.root),
+        "episodes": frames.num_episodes,
+        "frames": len(frames),
+    }
+    out = write_output(
+        result, cfg.output_dir, train_config=dataclasses.asdict(cfg), data=data, overwrite=cfg.overwrite
+    )
+    final = result.final
+    print(
+        f"CURL encoder ({','.join(cfg.curl.cameras)} -> {cfg.curl.feature_dim}-d) trained on {data['frames']} "
+        f"frames of {data['source']}: {cfg.curl.updates} updates in {result.seconds:.0f} s, final loss "
+        f"{final['loss']:.4f}, contrastive accuracy {final['accuracy']:.3f} -> {out}"
+    )
+    if cfg.push_to_hub:
+        from lerobot_o2o.encoders.checkpoint import push_encoder
+
+        commit = push_encoder(out, cfg.repo_id, private=cfg.private)
+        print(f"pushed {out} to the Hub as {cfg.repo_id} (commit {commit})")
+    return out
+
+
+def main(args: list[str] | None = None) -> None:
+    run_cli("lerobot-o2o-pretrain", PretrainConfig, run, args)
+
+
+if __name__ == "__main__":
+    main()
