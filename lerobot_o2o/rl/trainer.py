@@ -368,6 +368,13 @@ class Trainer:
         steps = [r["env_step"] for r in self.eval_rows]
         fig, ax = plt.subplots(figsize=(6, 3.5))
         ax.plot(steps, [100 * r["success"] for r in self.eval_rows], marker="o", label="success (final step)")
+        ax.plot(
+            steps,
+            [100 * r["success_any"] for r in self.eval_rows],
+            marker=".",
+            lw=0.8,
+            label="success (any step)",
+        )
         ax.plot(steps, [100 * r["bc_weight"] for r in self.eval_rows], "--", label="bc_weight x100")
         ax.plot(
             steps, [100 * r["exploration_scale"] for r in self.eval_rows], ":", label="exploration_scale x100"
