@@ -32,6 +32,7 @@ from lerobot_o2o.encoders.augment import random_crop
 from lerobot_o2o.encoders.checkpoint import save_encoder
 from lerobot_o2o.encoders.config import CurlConfig
 from lerobot_o2o.encoders.model import CurlModel
+from lerobot_o2o.utils.io import partial_path, replace_dir
 
 log = logging.getLogger(__name__)
 
@@ -168,7 +169,7 @@ def write_output(
     """
     output_dir = Path(output_dir)
     check_output_dir(output_dir, overwrite)
-    partial = output_dir.parent / f".{output_dir.name}.partial"
+    partial = partial_path(output_dir)
     shutil.rmtree(partial, ignore_errors=True)
     output_dir.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -188,14 +189,7 @@ def write_output(
         if train_config is not None:
             (partial / TRAIN_CONFIG_NAME).write_text(json.dumps(train_config, indent=2) + "\n")
         (partial / CARD_NAME).write_text(model_card(result, data or {}))
-        if output_dir.exists():
-            trash = output_dir.parent / f".{output_dir.name}.old"
-            shutil.rmtree(trash, ignore_errors=True)
-            output_dir.rename(trash)
-            partial.rename(output_dir)
-            shutil.rmtree(trash)
-        else:
-            partial.rename(output_dir)
+        replace_dir(partial, output_dir)
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
