@@ -290,3 +290,35 @@ def test_bc_term_uses_only_demo_transitions_when_asked():
     _, first = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo)
     _, second = policy.td3_loss(**scrambled, bc_weight=1.0, is_demo=is_demo)
     assert first["bc_mse"] == pytest.approx(second["bc_mse"])
+
+
+@pytest.mark.slow
+def test_pixel_mode_trains_on_frozen_encoder_features_and_reloads_without_the_encoder(tmp_path):
+    from lerobot_o2o.encoders.checkpoint import save_encoder
+    from lerobot_o2o.encoders.config import CurlConfig
+    from lerobot_o2o.encoders.model import PixelEncoder
+    from lerobot_o2o.rl.trainer import train
+
+    curl = CurlConfig(num_filters=4, feature_dim=16, updates=0)  # tiny and untrained: this tests plumbing
+    save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
+    cfg = small_config(tmp_path / "run", num_crops=2)
+    cfg.online_steps, cfg.checkpoint_every = 20, 20
+    cfg.eval.every, cfg.eval.episodes = 20, 1
+    cfg.policy.offline_steps, cfg.policy.transition_steps = 5, 10
+    cfg.policy.encoder_path = str(tmp_path / "encoder")
+    out = train(cfg)
+    policy_dir = out / "policy"
+    import shutil
+
+    shutil.rmtree(tmp_path / "encoder")  # the saved policy carries the encoder's config and weights
+    policy = O2OTD3Policy.from_pretrained(policy_dir)
+    assert policy.obs_dim == 16 + 10  # CURL features + the robot's proprioception
+    assert sorted(policy.config.input_features) == [
+        "observation.images.global",
+        "observation.images.goal",
+        "observation.images.wrist",
+        "observation.state",  # never the privileged environment_state in pixel mode
+    ]
+    images = {k: torch.rand(2, 3, 100, 100) for k in policy.config.camera_keys}
+    action = policy.select_action({**images, "observation.state": torch.zeros(2, 10)})
+    assert action.shape == (2, 4)
