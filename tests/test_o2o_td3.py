@@ -322,3 +322,16 @@ def test_pixel_mode_trains_on_frozen_encoder_features_and_reloads_without_the_en
     images = {k: torch.rand(2, 3, 100, 100) for k in policy.config.camera_keys}
     action = policy.select_action({**images, "observation.state": torch.zeros(2, 10)})
     assert action.shape == (2, 4)
+
+
+def test_critic_only_update_leaves_actor_and_targets_alone():
+    policy = state_policy()
+    b = feature_batch()
+    loss, info = policy.td3_loss(**b, bc_weight=1.0, update_actor=False)
+    assert "actor_loss" not in info
+    loss.backward()
+    assert all(p.grad is None for p in policy.actor.parameters())
+    before = [p.clone() for p in policy.critic_target.parameters()]
+    policy.update()
+    assert all(torch.equal(a, p) for a, p in zip(before, policy.critic_target.parameters(), strict=True))
+    assert int(policy.num_updates) == 1

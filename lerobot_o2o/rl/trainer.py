@@ -62,6 +62,10 @@ class TrainConfig:
     # symmetric sampling). None = uniform over the buffer (the paper), where 490 demo transitions are
     # soon a small minority.
     demo_ratio: float | None = 0.5
+    # Deviation (experimental, off by default): for this many online steps after the offline phase only the
+    # critics learn (the actor and the targets stay), so the critic sees the policy's own states before the
+    # actor follows its action-gradient. 0 = the paper.
+    critic_warmup_steps: int = 0
     seed: int = 0  # seeds torch, numpy, python and the env resets
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint_every: int = 2000  # env steps between checkpoints (and at the end of the offline phase)
@@ -196,8 +200,16 @@ class Trainer:
     # -- learning --------------------------------------------------------------------------------------
     def update(self, t: int) -> dict[str, float]:
         b = self.buffer.sample(self.cfg.batch_size, self.rng, self.policy.config.device, self.cfg.demo_ratio)
+        warmup_end = self.policy.config.offline_steps + self.cfg.critic_warmup_steps
         loss, info = self.policy.td3_loss(
-            b.obs, b.action, b.reward, b.next_obs, b.terminal, self.schedule.bc_weight(t), is_demo=b.is_demo
+            b.obs,
+            b.action,
+            b.reward,
+            b.next_obs,
+            b.terminal,
+            self.schedule.bc_weight(t),
+            is_demo=b.is_demo,
+            update_actor=not (self.policy.config.offline_steps < t <= warmup_end),
         )
         if not math.isfinite(loss.item()):
             raise FloatingPointError(

@@ -67,6 +67,7 @@ class O2OTD3Policy(PreTrainedPolicy):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         # Critic updates so far (saved with the policy: policy_delay counts across a resume).
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
+        self._actor_updated = True  # set by td3_loss: whether this update trained the actor (update() reads it)
         self.schedule = config.schedule
 
     def _make_encoder(self) -> nn.Module:
@@ -135,12 +136,14 @@ class O2OTD3Policy(PreTrainedPolicy):
         bc_weight: float,
         valid: Tensor | None = None,
         is_demo: Tensor | None = None,
+        update_actor: bool = True,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
         ``terminal`` marks true terminal states (no bootstrap); Fetch's time limit is not one. ``valid``
         masks out transitions without a real next observation (the last frame of a dataset episode).
         ``is_demo`` marks demo transitions: with ``bc_on_demos_only`` the BC term averages over those alone.
+        ``update_actor=False`` trains the critics alone (the trainer's critic warm-up).
         """
         cfg = self.config
         valid = torch.ones_like(reward) if valid is None else valid.float()
@@ -158,7 +161,8 @@ class O2OTD3Policy(PreTrainedPolicy):
         info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "bc_weight": bc_weight}
         loss = critic_loss
 
-        if int(self.num_updates) % cfg.policy_delay == 0:
+        self._actor_updated = update_actor and int(self.num_updates) % cfg.policy_delay == 0
+        if self._actor_updated:
             pi = self.actor(obs)
             # Q through detached critic weights: the actor loss must not move the critics.
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
@@ -192,7 +196,7 @@ class O2OTD3Policy(PreTrainedPolicy):
 
     def update(self) -> None:
         """After each optimizer step: count it, and soft-update the targets when the actor was updated."""
-        if int(self.num_updates) % self.config.policy_delay == 0:
+        if self._actor_updated:
             tau = self.config.tau
             with torch.no_grad():
                 for net, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
