@@ -67,7 +67,9 @@ class O2OTD3Policy(PreTrainedPolicy):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         # Critic updates so far (saved with the policy: policy_delay counts across a resume).
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
-        self._actor_updated = True  # set by td3_loss: whether this update trained the actor (update() reads it)
+        self._actor_updated = (
+            True  # set by td3_loss: whether this update trained the actor (update() reads it)
+        )
         self.schedule = config.schedule
 
     def _make_encoder(self) -> nn.Module:
