@@ -24,7 +24,6 @@ probes it every ``--curve_every`` updates: held-out R² against updates, and the
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import os
 import platform
@@ -131,9 +130,7 @@ def probe_curve(task: str, data: ProbeData, data_dir: Path, work_dir: Path, upda
     def on_log(update: int, model: CurlModel) -> None:
         nonlocal probe_seconds
         start = time.perf_counter()
-        rows.append(
-            {"update": update, **data.probe(FrozenEncoder(copy.deepcopy(model.query_encoder), config))}
-        )
+        rows.append({"update": update, **data.probe(FrozenEncoder(model.query_encoder, config))})
         probe_seconds += time.perf_counter() - start
         print(f"{task} curve, update {update}: R² { ({t: rows[-1][t]['r2'] for t in TARGETS}) }", flush=True)
 

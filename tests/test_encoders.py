@@ -224,6 +224,17 @@ def test_trainable_module_is_a_separate_copy_with_gradients(checkpoint, frames):
     assert not any(p.requires_grad for p in encoder.module(trainable=False).parameters())
 
 
+def test_freezing_a_live_encoder_leaves_it_trainable():
+    model = CurlModel(tiny_config())
+    frozen = FrozenEncoder(model.query_encoder, model.config)
+    assert all(p.requires_grad for p in model.query_encoder.parameters())
+    images = {c: torch.randint(0, 256, (2, 3, SIZE, SIZE), dtype=torch.uint8) for c in CAMERAS}
+    before = frozen.encode(images)
+    with torch.no_grad():
+        model.query_encoder.fc.weight.add_(1.0)
+    assert torch.equal(frozen.encode(images), before)  # a snapshot, not a view of the live weights
+
+
 # -- bad input ---------------------------------------------------------------------------------------
 def test_dataset_lacking_a_camera_lists_its_camera_keys(tmp_path):
     root = write_dataset(tmp_path / "two_cams", cameras=["global", "wrist"], episodes=1, frames=2)

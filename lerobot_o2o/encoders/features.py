@@ -29,9 +29,11 @@ class FrozenEncoder:
     """A pretrained :class:`CameraEncoder`, evaluated without gradient (``torch.inference_mode``)."""
 
     def __init__(self, encoder: PixelEncoder, config: CurlConfig, chunk_size: int = 256):
+        """Freeze a copy of ``encoder`` (the caller's module, e.g. a CURL query encoder still in training, is
+        left as it is)."""
         self.config = config
         self.chunk_size = chunk_size  # frames per forward pass (bounds memory for long batches)
-        self._module = CameraEncoder(config, encoder).eval().requires_grad_(False)
+        self._module = CameraEncoder(config, copy.deepcopy(encoder)).eval().requires_grad_(False)
 
     @classmethod
     def from_pretrained(
