@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from lerobot.envs.utils import preprocess_observation
 
 from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
 
@@ -29,8 +30,6 @@ class Featurizer:
 
     def lerobot_batch(self, env_obs: dict[str, Any]) -> dict[str, torch.Tensor]:
         """A (batched) env observation as the policy's normalised input batch."""
-        from lerobot.envs.utils import preprocess_observation
-
         return self.preprocessor(preprocess_observation(env_obs))
 
     @torch.no_grad()

@@ -148,7 +148,8 @@ class Trainer:
             pcfg, self.dataset.meta.stats
         )
         self.featurizer = Featurizer(self.policy, self.preprocessor, cfg.num_crops, cfg.seed)
-        self.optimizer = pcfg.get_optimizer_preset().build(self.policy.get_optim_params())
+        self.optim_params = self.policy.get_optim_params()
+        self.optimizer = pcfg.get_optimizer_preset().build(self.optim_params)
         self.schedule = pcfg.schedule
 
         capacity = self.dataset.num_frames + cfg.online_steps + 1
@@ -218,7 +219,7 @@ class Trainer:
             )
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.policy.get_optim_params(), self.policy.config.grad_clip_norm)
+        torch.nn.utils.clip_grad_norm_(self.optim_params, self.policy.config.grad_clip_norm)
         self.optimizer.step()
         self.policy.update()
         return info
