@@ -73,9 +73,8 @@ class TrainConfig:
     resume: bool = False  # continue the run in output_dir from its checkpoint
     init_from: str | None = None  # start from a lerobot-train checkpoint (pretrained_model folder)
     log_every: int = 500  # updates between training-metric log lines
-    # torch intra-op threads. 1 by default: the MLP updates gain little from a second thread, and when the
-    # renderer or another process holds the other core, OpenMP's spinning threads made an update 80x slower
-    # (828 ms vs 9.5 ms measured on 2 cores).
+    # torch intra-op threads. 1 by default: the renderer shares the two cores, and with one other CPU-bound
+    # process an update took 19.0 ms on 2 threads vs 8.4 ms on 1 (idle: 4.8 vs 7.4; benchmarks/torch_threads.py).
     torch_threads: int = 1
 
     def __post_init__(self):
