@@ -56,3 +56,33 @@ def test_full_buffer_says_so():
     buf = filled(demos=1, online=0)
     with pytest.raises(RuntimeError, match="replay buffer full"):
         buf.add_transition(0, np.zeros(4), 0.0, 1, False)
+
+
+def test_n_step_returns_follow_the_episode_and_stop_at_its_end():
+    # two episodes of 4 transitions: rewards 1, 2, 3, 4 then 10, 20, 30, 40 (a new frame starts episode 2)
+    buf = ReplayBuffer(capacity=8, num_crops=1, feature_dim=0, state_dim=1, action_dim=4)
+    for rewards in ([1.0, 2.0, 3.0, 4.0], [10.0, 20.0, 30.0, 40.0]):
+        prev = buf.add_frame(np.zeros((1, 0)), np.array([buf.num_frames]))
+        for r in rewards:
+            nxt = buf.add_frame(np.zeros((1, 0)), np.array([buf.num_frames]))
+            buf.add_transition(prev, np.zeros(4), r, nxt, False)
+            prev = nxt
+    reward, last, discount = buf._n_step(np.array([0, 2, 3, 4]), n=3, gamma=0.5)
+    assert reward.tolist() == [1 + 0.5 * 2 + 0.25 * 3, 3 + 0.5 * 4, 4, 10 + 0.5 * 20 + 0.25 * 30]
+    assert last.tolist() == [2, 3, 3, 6]  # transition 2/3 cannot look into episode 2
+    assert discount.tolist() == [0.125, 0.25, 0.5, 0.125]
+    b = buf.sample(64, np.random.default_rng(0), n_step=3, gamma=0.5)
+    assert b.discount is not None and set(b.discount.tolist()) <= {0.125, 0.25, 0.5}
+    assert (b.next_obs[:, 0] > b.obs[:, 0]).all()  # bootstraps from a later frame of the same episode
+    assert buf.sample(8, np.random.default_rng(0)).discount is None  # 1-step: the config's gamma
+
+
+def test_n_step_stops_at_a_terminal():
+    buf = ReplayBuffer(capacity=3, num_crops=1, feature_dim=0, state_dim=1, action_dim=4)
+    prev = buf.add_frame(np.zeros((1, 0)), np.zeros(1))
+    for i, terminal in enumerate([False, True, False]):
+        nxt = buf.add_frame(np.zeros((1, 0)), np.full(1, i + 1))
+        buf.add_transition(prev, np.zeros(4), -1.0, nxt, terminal)
+        prev = nxt
+    reward, last, _ = buf._n_step(np.array([0]), n=3, gamma=1.0)
+    assert reward.tolist() == [-2.0] and last.tolist() == [1]

@@ -335,3 +335,41 @@ def test_critic_only_update_leaves_actor_and_targets_alone():
     policy.update()
     assert all(torch.equal(a, p) for a, p in zip(before, policy.critic_target.parameters(), strict=True))
     assert int(policy.num_updates) == 1
+
+
+def test_bc_offline_objective_trains_only_the_actor_and_syncs_its_target():
+    policy = state_policy(offline_objective="bc", offline_steps=10)
+    b = feature_batch()
+    critic_before = [p.clone() for p in policy.critic.parameters()]
+    optim = policy.make_optimizer()
+    loss, info = policy.td3_loss(**b, bc_weight=1.0, offline=True)
+    optim.zero_grad()
+    loss.backward()
+    optim.step()
+    policy.update()
+    assert set(info) == {"bc_mse", "bc_weight"}
+    assert all(torch.equal(a, p) for a, p in zip(critic_before, policy.critic.parameters(), strict=True))
+    assert all(
+        torch.equal(a, p)
+        for a, p in zip(policy.actor.parameters(), policy.actor_target.parameters(), strict=True)
+    )
+    _, online = policy.td3_loss(**b, bc_weight=0.0, offline=False)  # online: plain TD3 again
+    assert "critic_loss" in online
+
+
+def test_td3_offline_objective_has_no_bc_term_at_any_time():
+    policy = state_policy(offline_objective="td3", offline_steps=100, transition_steps=0)
+    assert policy.bc_weight(1) == 0.0 and policy.bc_weight(100) == 0.0 and policy.bc_weight(101) == 0.0
+    assert policy.schedule_values(50)["phase"] == "offline"
+    assert state_policy().bc_weight(1) == 1.0  # the paper's f(t)
+    with pytest.raises(ValueError, match="offline_objective='cql'"):
+        state_policy(offline_objective="cql")
+
+
+def test_updates_per_step_keeps_the_schedule_on_env_steps(tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    out = train(small_config(tmp_path / "run", updates_per_step=2))
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert rows[1]["bc_weight"] == pytest.approx(0.25)  # t = 20 offline + 30 env steps, as with 1 update
+    assert rows[-1]["update"] == 20 + 2 * 60

@@ -26,6 +26,8 @@ class Batch:
     next_obs: torch.Tensor  # (B, obs_dim)
     terminal: torch.Tensor  # (B,) 1.0 where the next state is terminal (never for Fetch's time limit)
     is_demo: torch.Tensor  # (B,) bool: the transition comes from the demonstrations
+    # (B,) gamma^k for the k steps that ``reward`` sums (n-step returns); None when every k is 1
+    discount: torch.Tensor | None = None
 
 
 class ReplayBuffer:
@@ -78,9 +80,14 @@ class ReplayBuffer:
         rng: np.random.Generator,
         device: str | torch.device = "cpu",
         demo_ratio: float | None = None,
+        n_step: int = 1,
+        gamma: float = 0.99,
     ) -> Batch:
         """``demo_ratio=None``: uniform over all transitions (demos included: the buffer starts with them).
-        Otherwise that fraction of the batch is drawn from the demos and the rest from online data."""
+        Otherwise that fraction of the batch is drawn from the demos and the rest from online data.
+
+        ``n_step > 1``: each sample sums up to ``n_step`` discounted rewards along its episode (stopping at a
+        terminal, the episode's end or the newest transition) and bootstraps from the frame reached."""
         demos = self.num_demos
         if demo_ratio is None or demos in (0, self.size):
             idx = rng.integers(0, self.size, batch_size)
@@ -91,14 +98,32 @@ class ReplayBuffer:
             )
         k_obs = rng.integers(0, self.num_crops, batch_size)
         k_next = rng.integers(0, self.num_crops, batch_size)
+        reward, last, discount = self._n_step(idx, n_step, gamma)
         return Batch(
             obs=self._features(self.obs_idx[idx], k_obs, device),
             action=torch.as_tensor(self.actions[idx], device=device),
-            reward=torch.as_tensor(self.rewards[idx], device=device),
-            next_obs=self._features(self.next_idx[idx], k_next, device),
-            terminal=torch.as_tensor(self.terminals[idx], device=device),
+            reward=torch.as_tensor(reward, device=device),
+            next_obs=self._features(self.next_idx[last], k_next, device),
+            terminal=torch.as_tensor(self.terminals[last], device=device),
             is_demo=torch.as_tensor(self.is_demo[idx], device=device),
+            discount=None if n_step == 1 else torch.as_tensor(discount, device=device),
         )
+
+    def _n_step(self, idx: np.ndarray, n: int, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Summed discounted rewards, the index of the last transition used, and gamma^steps."""
+        reward = self.rewards[idx].copy()
+        last = idx.copy()
+        discount = np.full(len(idx), gamma, dtype=np.float32)
+        alive = self.terminals[idx] == 0
+        for _ in range(n - 1):
+            nxt = np.minimum(last + 1, self.size - 1)
+            # the episode goes on iff the next stored transition starts where this one ended
+            alive &= (last + 1 < self.size) & (self.obs_idx[nxt] == self.next_idx[last])
+            last = np.where(alive, nxt, last)
+            reward += np.where(alive, discount * self.rewards[nxt], 0.0).astype(np.float32)
+            discount = np.where(alive, discount * gamma, discount).astype(np.float32)
+            alive &= self.terminals[last] == 0
+        return reward, last, discount
 
     def _features(self, frames: np.ndarray, crops: np.ndarray, device) -> torch.Tensor:
         encoded = self.features[frames, crops].astype(np.float32)

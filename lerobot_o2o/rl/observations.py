@@ -10,11 +10,11 @@ import numpy as np
 import torch
 from lerobot.envs.utils import preprocess_observation
 
-from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+from lerobot_o2o.policies.feature_policy import FeaturePolicy
 
 
 class Featurizer:
-    def __init__(self, policy: O2OTD3Policy, preprocessor, num_crops: int, seed: int):
+    def __init__(self, policy: FeaturePolicy, preprocessor, num_crops: int, seed: int):
         self.policy = policy
         self.preprocessor = preprocessor  # LeRobot pipeline: batch dim, device, mean/std of the states
         self.num_crops = num_crops if policy.encoder is not None else 1
@@ -53,3 +53,9 @@ class Featurizer:
     def act(self, batch: dict[str, torch.Tensor]) -> np.ndarray:
         """Deterministic actions (centre crop), as at evaluation."""
         return self.policy.select_action(batch).cpu().numpy()
+
+    @torch.no_grad()
+    def explore(self, batch: dict[str, torch.Tensor], t: int, rng: np.random.Generator) -> np.ndarray:
+        """The behaviour policy's actions at schedule time ``t`` (the policy decides how it explores)."""
+        self.policy.eval()
+        return self.policy.explore(self.policy.observation_features(batch), t, rng)

@@ -2,8 +2,9 @@
 
 1. The replay buffer is initialised with the demos (a LeRobot dataset).
 2. ``offline_steps`` updates on them: TD3+BC (bc_weight 1, no env interaction).
-3. Online: one env step and one update per step. The schedule's ``t`` keeps counting, so bc_weight falls
-   1 → 0 and exploration_scale rises 0 → 1 over ``transition_steps``; then plain TD3.
+3. Online: one env step and ``updates_per_step`` updates per step. The schedule's ``t`` is
+   ``offline_steps + env steps``, so bc_weight falls 1 → 0 and exploration_scale rises 0 → 1 over
+   ``transition_steps`` env steps; then plain TD3.
 
 Evaluation (deterministic, fixed seeds) runs after the offline phase and every ``eval.every`` env steps; each
 row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step. ``checkpoint/`` holds everything
@@ -27,7 +28,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import STATE_KEYS, O2OTD3Config
+from lerobot.configs import PreTrainedConfig
+
+from lerobot_o2o.policies.feature_policy import STATE_KEYS
+from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.rl.buffer import ReplayBuffer
 from lerobot_o2o.rl.evaluate import evaluate
 from lerobot_o2o.utils.io import partial_path, replace_dir
@@ -54,7 +58,9 @@ class EvalConfig:
 class TrainConfig:
     task: str = "reach"  # reach | push | pick_and_place
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
-    policy: O2OTD3Config = field(default_factory=O2OTD3Config)  # encoder_path=None -> state observations
+    # --policy.type=o2o_td3 (the paper's method, default) or ferm_sac (the FERM baseline);
+    # encoder_path=None -> state observations
+    policy: PreTrainedConfig = field(default_factory=O2OTD3Config)
     online_steps: int = 10_000  # env steps after the offline phase (the budget)
     batch_size: int = 256  # transitions per update
     num_crops: int = 4  # random crops encoded per stored frame (pixel mode)
@@ -66,6 +72,9 @@ class TrainConfig:
     # critics learn (the actor and the targets stay), so the critic sees the policy's own states before the
     # actor follows its action-gradient. 0 = the paper.
     critic_warmup_steps: int = 0
+    # Gradient updates per online env step (update-to-data ratio). 1 = the paper. The schedule's clock
+    # online is N_off + env steps, so D_trans is a number of env steps whatever this is.
+    updates_per_step: int = 1
     seed: int = 0  # seeds torch, numpy, python and the env resets
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint_every: int = 2000  # env steps between checkpoints (and at the end of the offline phase)
@@ -111,8 +120,7 @@ class Trainer:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
         from lerobot.utils.feature_utils import dataset_to_policy_features
 
-        from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
-        from lerobot_o2o.policies.o2o_td3.processor_o2o_td3 import make_o2o_td3_pre_post_processors
+        from lerobot_o2o.policies import make_pre_post_processors, policy_class
         from lerobot_o2o.rl.observations import Featurizer
 
         self.cfg = cfg
@@ -138,18 +146,13 @@ class Trainer:
             keep = [k for k in STATE_KEYS if k in features]
         pcfg.input_features = {k: features[k] for k in keep}
         pcfg.output_features = {"action": features["action"]}
-        if cfg.init_from:
-            self.policy = O2OTD3Policy.from_pretrained(cfg.init_from, config=pcfg)
-        else:
-            self.policy = O2OTD3Policy(pcfg)
+        cls = policy_class(pcfg)
+        self.policy = cls.from_pretrained(cfg.init_from, config=pcfg) if cfg.init_from else cls(pcfg)
         self.policy.to(pcfg.device)
-        self.preprocessor, self.postprocessor = make_o2o_td3_pre_post_processors(
-            pcfg, self.dataset.meta.stats
-        )
+        self.preprocessor, self.postprocessor = make_pre_post_processors(pcfg, self.dataset.meta.stats)
         self.featurizer = Featurizer(self.policy, self.preprocessor, cfg.num_crops, cfg.seed)
         self.optim_params = self.policy.get_optim_params()
-        self.optimizer = pcfg.get_optimizer_preset().build(self.optim_params)
-        self.schedule = pcfg.schedule
+        self.optimizer = self.policy.make_optimizer()
 
         capacity = self.dataset.num_frames + cfg.online_steps + 1
         self.buffer = ReplayBuffer(
@@ -199,18 +202,13 @@ class Trainer:
 
     # -- learning --------------------------------------------------------------------------------------
     def update(self, t: int) -> dict[str, float]:
-        b = self.buffer.sample(self.cfg.batch_size, self.rng, self.policy.config.device, self.cfg.demo_ratio)
-        warmup_end = self.policy.config.offline_steps + self.cfg.critic_warmup_steps
-        loss, info = self.policy.td3_loss(
-            b.obs,
-            b.action,
-            b.reward,
-            b.next_obs,
-            b.terminal,
-            self.schedule.bc_weight(t),
-            is_demo=b.is_demo,
-            update_actor=not (self.policy.config.offline_steps < t <= warmup_end),
+        """One gradient update at schedule time ``t``."""
+        pcfg = self.policy.config
+        b = self.buffer.sample(
+            self.cfg.batch_size, self.rng, pcfg.device, self.cfg.demo_ratio, pcfg.n_step, pcfg.discount
         )
+        warmup_end = pcfg.offline_steps + self.cfg.critic_warmup_steps
+        loss, info = self.policy.rl_loss(b, t, update_actor=not (pcfg.offline_steps < t <= warmup_end))
         if not math.isfinite(loss.item()):
             raise FloatingPointError(
                 f"non-finite loss at update {t} ({info}): stopping; the last good checkpoint is in "
@@ -225,7 +223,13 @@ class Trainer:
 
     @property
     def t(self) -> int:
+        """Gradient updates so far."""
         return int(self.policy.num_updates)
+
+    @property
+    def schedule_t(self) -> int:
+        """The schedule's clock: updates offline, then N_off + online env steps."""
+        return self.policy.config.offline_steps + self.env_steps if self.env_steps else self.t
 
     def run_offline(self) -> None:
         from tqdm import tqdm
@@ -247,13 +251,8 @@ class Trainer:
         start, updates_time = time.perf_counter(), 0.0
         with tqdm(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
             while self.env_steps < cfg.online_steps:
-                t = self.t + 1
-                batch = self.featurizer.lerobot_batch(obs)
-                action = self.featurizer.act(batch)[0]
-                noise = self.rng.normal(0.0, pcfg.exploration_noise, size=action.shape)
-                action = np.clip(action + self.schedule.exploration_scale(t) * noise, -1.0, 1.0).astype(
-                    np.float32
-                )
+                t = pcfg.offline_steps + self.env_steps + 1  # the schedule's clock
+                action = self.featurizer.explore(self.featurizer.lerobot_batch(obs), t, self.rng)[0]
                 obs, reward, terminated, truncated, _ = self.env.step(action)
                 nxt = self._insert_frame(obs)
                 self.buffer.add_transition(current, action, reward, nxt, terminated)
@@ -262,7 +261,8 @@ class Trainer:
                     obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
                     current = self._insert_frame(obs)
                 tic = time.perf_counter()
-                self.update(t)
+                for _ in range(cfg.updates_per_step):
+                    self.update(t)
                 updates_time += time.perf_counter() - tic
                 self.env_steps += 1
                 bar.update(1)
@@ -274,7 +274,7 @@ class Trainer:
                     self.save_checkpoint()
         self.throughput = {
             "online_env_steps_per_s": cfg.online_steps / max(time.perf_counter() - start, 1e-9),
-            "updates_per_s": cfg.online_steps / max(updates_time, 1e-9),
+            "updates_per_s": cfg.online_steps * cfg.updates_per_step / max(updates_time, 1e-9),
         }
 
     def _insert_frame(self, obs) -> int:
@@ -289,13 +289,11 @@ class Trainer:
             return self.featurizer.act(self.featurizer.lerobot_batch(obs))[0]
 
         result = evaluate(self.eval_env, act, cfg.eval.episodes, cfg.eval.seed, frames)
-        t = self.t
+        t = self.schedule_t
         row = {
             "env_step": self.env_steps,
-            "update": t,
-            "phase": self.schedule.phase(t),
-            "bc_weight": self.schedule.bc_weight(t),
-            "exploration_scale": self.schedule.exploration_scale(t),
+            "update": self.t,
+            **self.policy.schedule_values(t),
             **asdict(result),
         }
         self.eval_rows.append(row)
@@ -391,9 +389,11 @@ class Trainer:
         ax.plot(
             steps, [100 * r["exploration_scale"] for r in self.eval_rows], ":", label="exploration_scale x100"
         )
-        trans = self.policy.config.transition_steps
-        ax.axvspan(0, trans, color="grey", alpha=0.15, label="transition")
-        ax.set(xlabel="online env steps", ylabel="%", ylim=(-5, 105), title=f"O2O-TD3 {self.cfg.task}")
+        trans = getattr(self.policy.config, "transition_steps", 0)
+        if trans:
+            ax.axvspan(0, trans, color="grey", alpha=0.15, label="transition")
+        title = f"{self.policy.config.type} {self.cfg.task}"
+        ax.set(xlabel="online env steps", ylabel="%", ylim=(-5, 105), title=title)
         ax.legend(fontsize=7, loc="lower right")
         fig.tight_layout()
         path = self.out / "learning_curve.png"

@@ -15,54 +15,32 @@ normalised robot state; or the normalised state alone in the state-observation m
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import torch
-from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 from torch.func import functional_call
 
+from lerobot_o2o.policies.feature_policy import FeaturePolicy, TwinCritic, mlp
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+
+if TYPE_CHECKING:
+    from lerobot_o2o.rl.buffer import Batch
 
 ACTION = "action"
 REWARD = "next.reward"
 DONE = "next.done"
 
 
-def mlp(in_dim: int, out_dim: int, hidden: list[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for h in hidden:
-        layers += [nn.Linear(in_dim, h), nn.ReLU()]
-        in_dim = h
-    layers.append(nn.Linear(in_dim, out_dim))
-    return nn.Sequential(*layers)
-
-
-class TwinCritic(nn.Module):
-    def __init__(self, obs_dim: int, action_dim: int, hidden: list[int]):
-        super().__init__()
-        self.q1 = mlp(obs_dim + action_dim, 1, hidden)
-        self.q2 = mlp(obs_dim + action_dim, 1, hidden)
-
-    def forward(self, obs: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
-        x = torch.cat([obs, action], dim=-1)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
-
-
-class O2OTD3Policy(PreTrainedPolicy):
+class O2OTD3Policy(FeaturePolicy):
     config_class = O2OTD3Config
     name = "o2o_td3"
 
     def __init__(self, config: O2OTD3Config, dataset_stats: Any = None, **kwargs: Any):
         super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.encoder = self._make_encoder() if config.uses_pixels else None
-        feature_dim = self.encoder.feature_dim if self.encoder is not None else 0
-        self.obs_dim = feature_dim + sum(config.input_features[k].shape[0] for k in config.state_keys)
-        action_dim = config.action_feature.shape[0]
-        self.actor = nn.Sequential(mlp(self.obs_dim, action_dim, config.hidden_dims), nn.Tanh())
-        self.critic = TwinCritic(self.obs_dim, action_dim, config.hidden_dims)
+        self.actor = nn.Sequential(mlp(self.obs_dim, self.action_dim, config.hidden_dims), nn.Tanh())
+        self.critic = TwinCritic(self.obs_dim, self.action_dim, config.hidden_dims, config.critic_layer_norm)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         # Critic updates so far (saved with the policy: policy_delay counts across a resume).
@@ -72,61 +50,49 @@ class O2OTD3Policy(PreTrainedPolicy):
         )
         self.schedule = config.schedule
 
-    def _make_encoder(self) -> nn.Module:
-        from lerobot_o2o.encoders.config import CurlConfig
-        from lerobot_o2o.encoders.features import FrozenEncoder
-        from lerobot_o2o.encoders.model import CameraEncoder
-
-        cameras = [k.removeprefix("observation.images.") for k in self.config.camera_keys]
-        if self.config.encoder_config is None:  # a fresh policy: the pretrained weights
-            frozen = FrozenEncoder.from_pretrained(self.config.encoder_path, cameras=cameras)
-            self.config.encoder_config = dict(vars(frozen.config))
-            encoder = frozen.module(trainable=self.config.finetune_encoder)
-        else:  # reloaded: the architecture from the config, the weights from the policy's own checkpoint
-            curl = CurlConfig(**self.config.encoder_config)
-            if list(curl.cameras) != cameras:
-                raise ValueError(
-                    f"the policy's encoder reads cameras {curl.cameras}, its inputs have {cameras}"
-                )
-            encoder = CameraEncoder(curl).train(self.config.finetune_encoder)
-            encoder.requires_grad_(self.config.finetune_encoder)
-        return encoder
-
-    # -- observations -------------------------------------------------------------------------------
-    def observation_features(self, batch: dict[str, Tensor], random_crop: bool = False) -> Tensor:
-        """The actor's and critics' input ``(..., obs_dim)``: encoder features then normalised states."""
-        parts = []
-        if self.encoder is not None:
-            images = {k: batch[k] for k in self.config.camera_keys}
-            if self.config.finetune_encoder:
-                parts.append(self.encoder(images, random_crop=random_crop))
-            else:
-                with torch.no_grad():
-                    parts.append(self.encoder(images, random_crop=random_crop))
-        parts += [batch[k] for k in self.config.state_keys]
-        return torch.cat(parts, dim=-1)
-
     # -- acting ------------------------------------------------------------------------------------
     @torch.no_grad()
     def act(self, features: Tensor) -> Tensor:
-        """Deterministic action from features (the trainer adds the scheduled exploration noise)."""
+        """Deterministic action from features (evaluation, lerobot-eval)."""
         return self.actor(features)
 
     @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
-        self.eval()
-        return self.act(self.observation_features(batch))
-
-    @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
-        return self.select_action(batch).unsqueeze(1)
-
-    def reset(self) -> None:
-        pass  # no action queue or recurrent state
+    def explore(self, features: Tensor, t: int, rng: np.random.Generator) -> np.ndarray:
+        """The behaviour policy online: pi(s) + exploration_scale(t) * N(0, exploration_noise), clipped."""
+        action = self.act(features).cpu().numpy()
+        noise = rng.normal(0.0, self.config.exploration_noise, size=action.shape)
+        scale = self.schedule.exploration_scale(t)  # <- the O2O change, second place: g(t)
+        return np.clip(action + scale * noise, -1.0, 1.0).astype(np.float32)
 
     # -- learning ----------------------------------------------------------------------------------
-    def get_optim_params(self) -> list[nn.Parameter]:
-        return [p for p in self.parameters() if p.requires_grad]  # targets (and a frozen encoder) excluded
+    def make_optimizer(self) -> torch.optim.Optimizer:
+        return self.config.get_optimizer_preset().build(self.get_optim_params())
+
+    def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
+        """The trainer's update at schedule time ``t`` on a replay batch."""
+        return self.td3_loss(
+            b.obs,
+            b.action,
+            b.reward,
+            b.next_obs,
+            b.terminal,
+            self.bc_weight(t),
+            is_demo=b.is_demo,
+            update_actor=update_actor,
+            discount=b.discount,
+            offline=t <= self.config.offline_steps,
+        )
+
+    def schedule_values(self, t: int) -> dict[str, float | str]:
+        return {
+            "phase": self.schedule.phase(t),
+            "bc_weight": self.bc_weight(t),
+            "exploration_scale": self.schedule.exploration_scale(t),
+        }
+
+    def bc_weight(self, t: int) -> float:
+        """f(t), or 0 throughout for the TD3 -> TD3 baseline."""
+        return 0.0 if self.config.offline_objective == "td3" else self.schedule.bc_weight(t)
 
     def td3_loss(
         self,
@@ -139,21 +105,31 @@ class O2OTD3Policy(PreTrainedPolicy):
         valid: Tensor | None = None,
         is_demo: Tensor | None = None,
         update_actor: bool = True,
+        discount: Tensor | None = None,
+        offline: bool = False,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
         ``terminal`` marks true terminal states (no bootstrap); Fetch's time limit is not one. ``valid``
         masks out transitions without a real next observation (the last frame of a dataset episode).
         ``is_demo`` marks demo transitions: with ``bc_on_demos_only`` the BC term averages over those alone.
-        ``update_actor=False`` trains the critics alone (the trainer's critic warm-up).
+        ``update_actor=False`` trains the critics alone (the trainer's critic warm-up). ``discount`` (B,)
+        replaces gamma per sample for n-step targets (gamma^k; ``reward`` then sums the k rewards).
+        ``offline`` with ``offline_objective="bc"``: the actor clones the demos and the critics do not learn.
         """
         cfg = self.config
+        if offline and cfg.offline_objective == "bc":
+            bc = ((self.actor(obs) - action) ** 2).mean()
+            self._actor_updated = False  # the critics and their targets stay at their initialisation
+            self._copy_actor_target = True  # ... the actor's target follows the cloned actor exactly
+            return bc, {"bc_mse": bc.item(), "bc_weight": 1.0}
         valid = torch.ones_like(reward) if valid is None else valid.float()
         with torch.no_grad():
             noise = (torch.randn_like(action) * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
             next_action = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
             target_q = torch.min(*self.critic_target(next_obs, next_action))
-            y = reward + cfg.discount * (1.0 - terminal.float()) * target_q
+            gamma = cfg.discount if discount is None else discount
+            y = reward + gamma * (1.0 - terminal.float()) * target_q
             if cfg.clip_td_target:
                 low, high = (r / (1.0 - cfg.discount) for r in cfg.reward_range)
                 y = y.clamp(low, high)
@@ -176,6 +152,8 @@ class O2OTD3Policy(PreTrainedPolicy):
             else:
                 bc = sq.mean()
             actor_loss = -lam * q_pi.mean() + bc_weight * bc  # <- the O2O change: bc_weight(t)
+            if cfg.action_l2:
+                actor_loss = actor_loss + cfg.action_l2 * (pi**2).mean()
             loss = loss + actor_loss
             info |= {"actor_loss": actor_loss.item(), "bc_mse": bc.item(), "lambda": lam}
         return loss, info
@@ -192,13 +170,17 @@ class O2OTD3Policy(PreTrainedPolicy):
             reward=batch[REWARD].float(),
             next_obs=features[:, 1],
             terminal=torch.zeros_like(batch[REWARD]),  # Fetch episodes end by time limit only
-            bc_weight=self.schedule.bc_weight(t),
+            bc_weight=self.bc_weight(t),
             valid=valid,
+            offline=t <= self.config.offline_steps,
         )
 
     def update(self) -> None:
         """After each optimizer step: count it, and soft-update the targets when the actor was updated."""
-        if self._actor_updated:
+        if getattr(self, "_copy_actor_target", False):
+            self.actor_target.load_state_dict(self.actor.state_dict())
+            self._copy_actor_target = False
+        elif self._actor_updated:
             tau = self.config.tau
             with torch.no_grad():
                 for net, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):

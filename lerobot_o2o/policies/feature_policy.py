@@ -1,0 +1,190 @@
+"""What every policy of this project shares: observations as *features* (a frozen CURL encoder's output plus
+the normalised robot state, or the normalised states alone in the state-observation mode).
+
+``FeaturePolicyConfig`` holds the observation fields and checks; ``FeaturePolicy`` builds the encoder and
+turns a LeRobot batch into the ``(..., obs_dim)`` feature vector that actor and critics read. The replay
+buffer, trainer and evaluation (``lerobot_o2o.rl``) only talk to this interface, so O2O-TD3 and FERM-SAC
+share them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor, nn
+
+STATE_KEYS = ("observation.state", "observation.environment_state")
+
+
+@dataclass
+class FeaturePolicyConfig(PreTrainedConfig):
+    # Folder (or Hub repo id) of a `lerobot-o2o-pretrain` output. None = state-observation mode: the
+    # policy reads observation.state (+ observation.environment_state when present), no images.
+    encoder_path: str | None = None
+    # The encoder's architecture (its CurlConfig), filled in from encoder_path when the policy is first
+    # built and saved with it, so a saved policy reloads without the encoder folder.
+    encoder_config: dict[str, Any] | None = None
+    # Fine-tune the CNN with the RL losses (GPU only in practice: ~0.65 s/update on 2 CPU cores).
+    finetune_encoder: bool = False
+    # Feed the robot's proprioception (observation.state) beside the encoder features in pixel mode.
+    use_agent_pos: bool = True
+    # Images pass unchanged (the encoder takes uint8-range images itself); states are mean/std normalised
+    # with the dataset's statistics; Fetch actions are already in [-1, 1].
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ENV": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    @property
+    def uses_pixels(self) -> bool:
+        return self.encoder_path is not None
+
+    # LeRobot's dataset loader gives (o_t, o_t+1) per sample: the TD target needs the next observation.
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        return [0, 1]
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        if self.action_feature is None or tuple(self.action_feature.shape) != (4,):
+            found = None if self.action_feature is None else tuple(self.action_feature.shape)
+            raise ValueError(
+                f"{self.type} expects a (4,) 'action' feature [dx, dy, dz, gripper], found {found}"
+            )
+        if self.uses_pixels:
+            if not self.image_features:
+                raise ValueError(
+                    "encoder_path is set but the inputs have no image features: pass a dataset/env with "
+                    "observation.images.<camera>, or unset encoder_path for the state mode"
+                )
+        elif not any(k in self.input_features for k in STATE_KEYS):
+            raise ValueError(
+                f"state mode needs one of {list(STATE_KEYS)} among the inputs, found {list(self.input_features)}"
+            )
+
+    @property
+    def state_keys(self) -> list[str]:
+        """The low-dimensional inputs the policy reads, in order."""
+        keys = [k for k in STATE_KEYS if k in self.input_features]
+        if self.uses_pixels:
+            return ["observation.state"] if self.use_agent_pos and "observation.state" in keys else []
+        return keys
+
+    @property
+    def camera_keys(self) -> list[str]:
+        return [k for k, ft in self.input_features.items() if ft.type is FeatureType.VISUAL]
+
+
+def mlp(in_dim: int, out_dim: int, hidden: list[int], layer_norm: bool = False) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(in_dim, h), *([nn.LayerNorm(h)] if layer_norm else []), nn.ReLU()]
+        in_dim = h
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class TwinCritic(nn.Module):
+    def __init__(self, obs_dim: int, action_dim: int, hidden: list[int], layer_norm: bool = False):
+        super().__init__()
+        self.q1 = mlp(obs_dim + action_dim, 1, hidden, layer_norm)
+        self.q2 = mlp(obs_dim + action_dim, 1, hidden, layer_norm)
+
+    def forward(self, obs: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat([obs, action], dim=-1)
+        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+
+
+class FeaturePolicy(PreTrainedPolicy):
+    """Base of the project's policies: the encoder and the observation features."""
+
+    config_class = FeaturePolicyConfig  # LeRobot requires one; subclasses set their own
+    name = "feature_policy"
+
+    def __init__(self, config: FeaturePolicyConfig):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.encoder = self._make_encoder() if config.uses_pixels else None
+        feature_dim = self.encoder.feature_dim if self.encoder is not None else 0
+        self.obs_dim = feature_dim + sum(config.input_features[k].shape[0] for k in config.state_keys)
+        self.action_dim = config.action_feature.shape[0]
+
+    def _make_encoder(self) -> nn.Module:
+        from lerobot_o2o.encoders.config import CurlConfig
+        from lerobot_o2o.encoders.features import FrozenEncoder
+        from lerobot_o2o.encoders.model import CameraEncoder
+
+        cameras = [k.removeprefix("observation.images.") for k in self.config.camera_keys]
+        if self.config.encoder_config is None:  # a fresh policy: the pretrained weights
+            frozen = FrozenEncoder.from_pretrained(self.config.encoder_path, cameras=cameras)
+            self.config.encoder_config = dict(vars(frozen.config))
+            encoder = frozen.module(trainable=self.config.finetune_encoder)
+        else:  # reloaded: the architecture from the config, the weights from the policy's own checkpoint
+            curl = CurlConfig(**self.config.encoder_config)
+            if list(curl.cameras) != cameras:
+                raise ValueError(
+                    f"the policy's encoder reads cameras {curl.cameras}, its inputs have {cameras}"
+                )
+            encoder = CameraEncoder(curl).train(self.config.finetune_encoder)
+            encoder.requires_grad_(self.config.finetune_encoder)
+        return encoder
+
+    def observation_features(self, batch: dict[str, Tensor], random_crop: bool = False) -> Tensor:
+        """The actor's and critics' input ``(..., obs_dim)``: encoder features then normalised states."""
+        parts = []
+        if self.encoder is not None:
+            images = {k: batch[k] for k in self.config.camera_keys}
+            if self.config.finetune_encoder:
+                parts.append(self.encoder(images, random_crop=random_crop))
+            else:
+                with torch.no_grad():
+                    parts.append(self.encoder(images, random_crop=random_crop))
+        parts += [batch[k] for k in self.config.state_keys]
+        return torch.cat(parts, dim=-1)
+
+    # -- acting: subclasses give act (deterministic) and explore (the behaviour policy) -----------------
+    def act(self, features: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
+        self.eval()
+        return self.act(self.observation_features(batch))
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)
+
+    def explore(self, features: Tensor, t: int, rng: np.random.Generator) -> np.ndarray:
+        """The behaviour policy's action online at training time ``t``."""
+        raise NotImplementedError
+
+    def schedule_values(self, t: int) -> dict[str, float | str]:
+        """What the eval log records about the training schedule at ``t``."""
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        pass  # no action queue or recurrent state
+
+    def get_optim_params(self) -> list[nn.Parameter]:
+        return [p for p in self.parameters() if p.requires_grad]  # targets (and a frozen encoder) excluded

@@ -1,0 +1,172 @@
+"""FERM's SAC as a LeRobot policy: squashed-Gaussian actor, twin critics and their targets, temperature.
+
+CleanRL/CURL-SAC in a few lines, on the same observation features as O2O-TD3 (frozen CURL encoder + state,
+or states alone):
+
+    critic:  y = r + gamma * (min(Q1', Q2')(s', a') - alpha * log pi(a'|s')),  a' ~ pi(.|s')
+    actor:   alpha * log pi(a|s) - min(Q1, Q2)(s, a),  a ~ pi(.|s)          (every actor_update_freq)
+    alpha:   -log(alpha) * (log pi(a|s) + target_entropy)                   (with the actor)
+
+LeRobot's own SAC (``lerobot.rl.algorithms.sac`` + ``gaussian_actor``) is built around its dict-observation
+encoder and a full-covariance ``MultivariateNormal``; on precomputed feature vectors reusing it would mean
+wrapping features back into observation dicts, so the few lines are written here and the two are compared
+update-for-update in ``benchmarks/throughput.py``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+from torch.func import functional_call
+
+from lerobot_o2o.policies.feature_policy import FeaturePolicy, TwinCritic, mlp
+from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
+
+if TYPE_CHECKING:
+    from lerobot_o2o.rl.buffer import Batch
+
+ACTION = "action"
+REWARD = "next.reward"
+
+
+class SquashedGaussianActor(nn.Module):
+    def __init__(
+        self, obs_dim: int, action_dim: int, hidden: list[int], log_std_min: float, log_std_max: float
+    ):
+        super().__init__()
+        self.net = mlp(obs_dim, 2 * action_dim, hidden)
+        self.log_std_min, self.log_std_max = log_std_min, log_std_max
+
+    def forward(self, obs: Tensor, eps: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
+        """(sampled action, its log-prob, deterministic action). ``eps`` ~ N(0, 1) may be given."""
+        mu, log_std = self.net(obs).chunk(2, dim=-1)
+        # CURL-SAC bounds log std smoothly into [min, max]
+        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (torch.tanh(log_std) + 1)
+        eps = torch.randn_like(mu) if eps is None else eps
+        u = mu + log_std.exp() * eps
+        action = torch.tanh(u)
+        # log N(u; mu, std) - sum log(1 - tanh(u)^2), the latter in its stable form
+        log_prob = (-0.5 * eps**2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        log_prob = log_prob - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1)
+        return action, log_prob, torch.tanh(mu)
+
+
+class FermSACPolicy(FeaturePolicy):
+    config_class = FermSACConfig
+    name = "ferm_sac"
+
+    def __init__(self, config: FermSACConfig, dataset_stats: Any = None, **kwargs: Any):
+        super().__init__(config)
+        cfg = config
+        self.actor = SquashedGaussianActor(
+            self.obs_dim, self.action_dim, cfg.hidden_dims, cfg.log_std_min, cfg.log_std_max
+        )
+        self.critic = TwinCritic(self.obs_dim, self.action_dim, cfg.hidden_dims)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.init_temperature)))
+        self.target_entropy = -float(self.action_dim) if cfg.target_entropy is None else cfg.target_entropy
+        self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
+
+    @property
+    def alpha(self) -> Tensor:
+        return self.log_alpha.exp()
+
+    # -- acting ------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, features: Tensor) -> Tensor:
+        """The mean action, squashed (evaluation, lerobot-eval)."""
+        return self.actor(features)[2]
+
+    @torch.no_grad()
+    def explore(self, features: Tensor, t: int, rng: np.random.Generator) -> np.ndarray:
+        """A sample of the policy (SAC explores by its own entropy); the noise comes from the trainer's rng."""
+        eps = torch.as_tensor(rng.standard_normal((features.shape[0], self.action_dim)), dtype=features.dtype)
+        return self.actor(features, eps.to(features.device))[0].cpu().numpy()
+
+    def schedule_values(self, t: int) -> dict[str, float | str]:
+        phase = "offline" if t <= self.config.offline_steps else "online"
+        return {"phase": phase, "bc_weight": 0.0, "exploration_scale": 1.0}
+
+    # -- learning ----------------------------------------------------------------------------------
+    def make_optimizer(self) -> torch.optim.Optimizer:
+        cfg = self.config
+        groups = [
+            {"params": [p for p in self.critic.parameters()], "lr": cfg.critic_lr},
+            {"params": [p for p in self.actor.parameters()], "lr": cfg.actor_lr},
+            {"params": [self.log_alpha], "lr": cfg.temperature_lr, "betas": (cfg.temperature_beta, 0.999)},
+        ]
+        if self.encoder is not None and cfg.finetune_encoder:
+            groups.append({"params": list(self.encoder.parameters()), "lr": cfg.critic_lr})
+        return torch.optim.Adam(groups)
+
+    def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
+        return self.sac_loss(b.obs, b.action, b.reward, b.next_obs, b.terminal, b.discount, update_actor)
+
+    def sac_loss(
+        self,
+        obs: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        next_obs: Tensor,
+        terminal: Tensor,
+        discount: Tensor | None = None,
+        update_actor: bool = True,
+        valid: Tensor | None = None,
+    ) -> tuple[Tensor, dict[str, float]]:
+        """Critic + (every ``actor_update_freq``) actor and temperature losses, on feature batches."""
+        cfg = self.config
+        valid = torch.ones_like(reward) if valid is None else valid.float()
+        alpha = self.alpha.detach()
+        with torch.no_grad():
+            next_action, next_log_prob, _ = self.actor(next_obs)
+            target_v = torch.min(*self.critic_target(next_obs, next_action)) - alpha * next_log_prob
+            gamma = cfg.discount if discount is None else discount
+            y = reward + gamma * (1.0 - terminal.float()) * target_v
+            if cfg.clip_td_target:
+                low, high = (r / (1.0 - cfg.discount) for r in cfg.reward_range)
+                y = y.clamp(low, high)
+        q1, q2 = self.critic(obs, action)
+        n = valid.sum().clamp(min=1.0)
+        critic_loss = (((q1 - y) ** 2 + (q2 - y) ** 2) * valid).sum() / n
+        loss = critic_loss
+        info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "alpha": alpha.item()}
+
+        if update_actor and int(self.num_updates) % cfg.actor_update_freq == 0:
+            pi, log_prob, _ = self.actor(obs)
+            frozen = {k: v.detach() for k, v in self.critic.named_parameters()}  # the actor must not move Q
+            q_pi = torch.min(*functional_call(self.critic, frozen, (obs, pi)))
+            actor_loss = (alpha * log_prob - q_pi).mean()
+            temperature_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            loss = loss + actor_loss + temperature_loss
+            info |= {"actor_loss": actor_loss.item(), "entropy": -log_prob.mean().item()}
+        return loss, info
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        """``lerobot-train``'s step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
+        features = self.observation_features(batch, random_crop=self.encoder is not None)  # (B, 2, D)
+        pad_key = f"{(self.config.state_keys or self.config.camera_keys)[0]}_is_pad"
+        valid = ~batch[pad_key][:, 1] if pad_key in batch else None
+        return self.sac_loss(
+            obs=features[:, 0],
+            action=batch[ACTION],
+            reward=batch[REWARD].float(),
+            next_obs=features[:, 1],
+            terminal=torch.zeros_like(batch[REWARD]),  # Fetch episodes end by time limit only
+            valid=valid,
+        )
+
+    def update(self) -> None:
+        """After each optimizer step: count it, soft-update the critic targets every target_update_freq."""
+        if int(self.num_updates) % self.config.target_update_freq == 0:
+            with torch.no_grad():
+                for p, p_target in zip(
+                    self.critic.parameters(), self.critic_target.parameters(), strict=True
+                ):
+                    p_target.lerp_(p, self.config.critic_tau)
+        self.num_updates += 1
