@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 import torch
-
 from lerobot.configs import PreTrainedConfig
 
 from lerobot_o2o.policies.feature_policy import STATE_KEYS
@@ -140,7 +139,13 @@ class Trainer:
         pcfg = cfg.policy
         features = dataset_to_policy_features(self.dataset.meta.features)
         if pcfg.uses_pixels:
-            keep = [k for k in features if k.startswith("observation.images.")]
+            keep = [f"observation.images.{c}" for c in self._encoder_cameras(pcfg)]
+            missing = [k for k in keep if k not in features]
+            if missing:
+                raise ValueError(
+                    f"the encoder reads {missing}, which dataset {cfg.dataset.repo_id!r} does not have "
+                    f"(it has {sorted(k for k in features if k.startswith('observation.images.'))})"
+                )
             keep += ["observation.state"] if pcfg.use_agent_pos else []
         else:
             keep = [k for k in STATE_KEYS if k in features]
@@ -164,6 +169,15 @@ class Trainer:
         self.eval_rows: list[dict[str, Any]] = []
 
     # -- set-up ----------------------------------------------------------------------------------------
+    @staticmethod
+    def _encoder_cameras(pcfg) -> list[str]:
+        """The views the policy's encoder was pretrained on (e.g. no goal view for the no-GSI ablation)."""
+        if pcfg.encoder_config is not None:
+            return list(pcfg.encoder_config["cameras"])
+        from lerobot_o2o.encoders.features import FrozenEncoder
+
+        return FrozenEncoder.from_pretrained(pcfg.encoder_path).cameras
+
     def _make_env(self):
         from lerobot_o2o.envs import O2OFetchEnv
 

@@ -1,0 +1,120 @@
+"""One benchmark cell = one ``lerobot-o2o-train`` run of a method on a task with a seed.
+
+A method is ``configs/methods/<method>.json``: overrides applied to the task's training config
+(``configs/o2o/<task>.json`` for pixels, ``<task>_state.json`` for state observations). The run lives in
+``outputs/benchmark/<task>/<cell>/seed<k>/`` (checkpoints: a killed cell resumes when run again); when it
+ends, its light results (eval log, resolved config, summary, curve) are copied to
+``benchmarks/results/<task>/<cell>/seed<k>/``, where ``<cell>`` is the method, with ``_state`` appended for
+state observations.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import shutil
+from pathlib import Path
+from typing import Any
+
+from lerobot_o2o.utils.io import partial_path, replace_dir
+
+log = logging.getLogger(__name__)
+
+ROOT = Path(__file__).resolve().parents[2]
+METHODS_DIR = ROOT / "configs" / "methods"
+TASK_CONFIGS = ROOT / "configs" / "o2o"
+RESULT_FILES = ("eval.csv", "eval.jsonl", "train_config.json", "summary.json", "learning_curve.png")
+# The policy fields a method that switches policy type keeps from the task config.
+SHARED_POLICY_FIELDS = ("encoder_path", "device", "use_agent_pos", "finetune_encoder")
+
+
+def methods() -> list[str]:
+    return sorted(p.stem for p in METHODS_DIR.glob("*.json"))
+
+
+def load_method(method: str) -> dict[str, Any]:
+    path = METHODS_DIR / f"{method}.json"
+    if not path.exists():
+        raise ValueError(f"unknown method {method!r}: choose one of {methods()} (files in {METHODS_DIR})")
+    return json.loads(path.read_text())
+
+
+def cell_name(method: str, obs: str) -> str:
+    return method if obs == "pixels" else f"{method}_state"
+
+
+def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            if key == "policy" and value.get("type", out[key].get("type")) != out[key].get("type"):
+                # another policy type: keep only the observation fields both types share
+                out[key] = {k: out[key][k] for k in SHARED_POLICY_FIELDS if k in out[key]}
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def compose(task: str, method: str, obs: str = "state") -> dict[str, Any]:
+    """The training config of a cell: the task's config with the method's overrides."""
+    if obs not in ("state", "pixels"):
+        raise ValueError(f"obs={obs!r}: use 'state' or 'pixels'")
+    spec = load_method(method)
+    if obs == "state" and spec.get("pixels_only"):
+        raise ValueError(f"method {method!r} is about the cameras/encoder: it has no state-observation mode")
+    base_path = TASK_CONFIGS / (f"{task}.json" if obs == "pixels" else f"{task}_state.json")
+    if not base_path.exists():
+        raise ValueError(f"no training config for task {task!r} ({base_path})")
+    overrides = json.loads(json.dumps(spec["overrides"]).replace("{task}", task))
+    return _merge(json.loads(base_path.read_text()), overrides)
+
+
+def run_cell(
+    task: str,
+    method: str,
+    seed: int,
+    obs: str = "state",
+    online_steps: int | None = None,
+    results_root: Path = ROOT / "benchmarks" / "results",
+    runs_root: Path = ROOT / "outputs" / "benchmark",
+    extra_args: list[str] | None = None,
+) -> Path:
+    """Run (or resume) one cell and copy its results into ``results_root``; returns the results folder."""
+    import draccus
+
+    from lerobot_o2o.rl.trainer import TrainConfig, train
+
+    cell = cell_name(method, obs)
+    run_dir = Path(runs_root) / task / cell / f"seed{seed}"
+    config = compose(task, method, obs)
+    if online_steps is not None:
+        config["online_steps"] = online_steps
+    config["seed"] = seed
+    config["output_dir"] = str(run_dir)
+    resume = (run_dir / "checkpoint" / "trainer_state.pt").exists()
+    if run_dir.exists() and not resume:
+        shutil.rmtree(run_dir)  # started but killed before its first checkpoint: nothing to keep
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    config_path = run_dir.parent / f"seed{seed}.config.json"  # beside the run (train() wants run_dir empty)
+    config_path.write_text(json.dumps(config, indent=2))
+    args = [f"--config_path={config_path}", *(["--resume=true"] if resume else []), *(extra_args or [])]
+    cfg = draccus.parse(TrainConfig, args=args)
+    log.info(
+        "cell %s/%s/seed%d (%s) -> %s%s", task, cell, seed, obs, run_dir, " (resuming)" if resume else ""
+    )
+    train(cfg)
+    return collect(run_dir, Path(results_root) / task / cell / f"seed{seed}")
+
+
+def collect(run_dir: Path, dest: Path) -> Path:
+    """Copy a run's light results (no checkpoint, no policy weights) to ``dest``, atomically."""
+    tmp = partial_path(dest)
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name in RESULT_FILES:
+        if (run_dir / name).exists():
+            shutil.copy2(run_dir / name, tmp / name)
+    replace_dir(tmp, dest)
+    return dest

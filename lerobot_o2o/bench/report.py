@@ -1,0 +1,248 @@
+"""Aggregate whatever benchmark cells exist into the paper's Table I layout and its figures.
+
+Reads ``<results>/<task>/<cell>/seed<k>/eval.jsonl`` (+ ``train_config.json``) and writes into ``<results>``:
+``table.md`` (steps to 90% / steps to convergence / final success, median [range] over seeds, the paper's
+numbers beside), ``curves_<task>.png`` (mean and min-max over seeds, every cell of the task),
+``ablation_reach.png`` (TD3, BC->TD3, TD3+BC->TD3, O2O with the transition window) and
+``gsi_pick_and_place.png`` (GSI x expert/non-expert encoder), and ``cells.json`` (every cell's metrics).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lerobot_o2o.bench.metrics import CellMetrics, cell_metrics, read_eval_log, summarize
+
+TASKS = ("reach", "pick_and_place", "push")
+TASK_TITLES = {"reach": "Reach", "pick_and_place": "PickAndPlace", "push": "Push"}
+# PAPER.md, Table I: (steps to 90%, steps to convergence, final success %); None = never.
+PAPER_TABLE = {
+    "FERM": {"reach": (7e3, 16e3, 100), "pick_and_place": (93e3, 100e3, 100), "push": (None, 200e3, 63)},
+    "O2O without GSI": {
+        "reach": (5e3, 12e3, 100),
+        "pick_and_place": (81e3, 88e3, 96),
+        "push": (90e3, 100e3, 88),
+    },
+    "O2O with GSI": {
+        "reach": (4e3, 10e3, 100),
+        "pick_and_place": (42e3, 52e3, 100),
+        "push": (97e3, 110e3, 91),
+    },
+}
+# The largest step count the paper's table reports per task: what "the paper's budget" means here.
+PAPER_BUDGET = {"reach": 16_000, "pick_and_place": 100_000, "push": 200_000}
+METHOD_ORDER = (
+    "ferm",
+    "td3",
+    "bc_td3",
+    "td3bc_td3",
+    "o2o_nonexpert_no_gsi",
+    "o2o_nonexpert",
+    "o2o_no_gsi",
+    "o2o",
+)
+ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o")
+GSI_FIGURE = ("o2o", "o2o_no_gsi", "o2o_nonexpert", "o2o_nonexpert_no_gsi")
+
+
+@dataclass
+class Cell:
+    task: str
+    cell: str  # method, with "_state" for state observations
+    seeds: dict[int, list[dict[str, Any]]] = field(default_factory=dict)  # seed -> eval rows
+    configs: dict[int, dict[str, Any]] = field(default_factory=dict)  # seed -> resolved train config
+
+    @property
+    def method(self) -> str:
+        return self.cell.removesuffix("_state")
+
+    @property
+    def obs(self) -> str:
+        return "state" if self.cell.endswith("_state") else "pixels"
+
+    def metrics(self) -> dict[int, CellMetrics]:
+        return {s: cell_metrics(rows) for s, rows in sorted(self.seeds.items())}
+
+
+def load_cells(results: Path) -> list[Cell]:
+    cells = []
+    for task in TASKS:
+        for cell_dir in sorted((Path(results) / task).glob("*/")):
+            cell = Cell(task, cell_dir.name)
+            for seed_dir in sorted(cell_dir.glob("seed*/")):
+                if (seed_dir / "eval.jsonl").exists():
+                    seed = int(seed_dir.name.removeprefix("seed"))
+                    cell.seeds[seed] = read_eval_log(seed_dir / "eval.jsonl")
+                    cfg = seed_dir / "train_config.json"
+                    cell.configs[seed] = json.loads(cfg.read_text()) if cfg.exists() else {}
+            if cell.seeds:
+                cells.append(cell)
+    return cells
+
+
+def method_label(method: str) -> str:
+    from lerobot_o2o.bench.cells import load_method
+
+    try:
+        return load_method(method)["label"]
+    except ValueError:
+        return method
+
+
+def _sort_key(cell: Cell) -> tuple[int, int, str]:
+    order = METHOD_ORDER.index(cell.method) if cell.method in METHOD_ORDER else -1
+    return (cell.obs == "state", order, cell.cell)
+
+
+def _paper_steps(steps: float | None) -> str:
+    return "never" if steps is None else f"{steps / 1000:.0f}k"
+
+
+def _paper_cell(values: tuple[float | None, float, float]) -> str:
+    to_90, conv, final = values
+    return f"{_paper_steps(to_90)} / {_paper_steps(conv)} / {final:.0f}"
+
+
+def table_markdown(cells: list[Cell]) -> str:
+    by_row: dict[str, dict[str, Cell]] = defaultdict(dict)
+    for cell in sorted(cells, key=_sort_key):
+        by_row[cell.cell][cell.task] = cell
+    tasks = [t for t in TASKS if any(c.task == t for c in cells)] or list(TASKS)
+    head = "| method | obs | " + " | ".join(TASK_TITLES[t] for t in tasks) + " |"
+    lines = [
+        "Steps to 90% success / steps to convergence / final success % — online env steps, median "
+        '[min–max] over seeds; (n seeds, budget reached). Metrics: README, "Benchmark metrics".',
+        "",
+        head,
+        "|" + "---|" * (len(tasks) + 2),
+    ]
+    for row in by_row.values():
+        any_cell = next(iter(row.values()))
+        entries = []
+        for task in tasks:
+            cell = row.get(task)
+            if cell is None:
+                entries.append("–")
+                continue
+            m = list(cell.metrics().values())
+            text = (
+                f"{summarize([x.steps_to_90 for x in m]).steps()} / "
+                f"{summarize([x.steps_to_convergence for x in m]).steps()} / "
+                f"{summarize([x.final_success for x in m]).percent()}"
+            )
+            budget = min(x.online_steps for x in m)
+            cut = "" if budget >= PAPER_BUDGET[task] else f", cut at {budget / 1000:g}k"
+            entries.append(f"{text} ({len(m)} seeds{cut})")
+        lines.append(f"| {method_label(any_cell.method)} | {any_cell.obs} | " + " | ".join(entries) + " |")
+    for label, row in PAPER_TABLE.items():
+        lines.append(f"| {label} (paper) | pixels | " + " | ".join(_paper_cell(row[t]) for t in tasks) + " |")
+    lines += [
+        "",
+        'Paper budgets used for "cut at": the largest step count the paper\'s table reports per task '
+        + ", ".join(f"{TASK_TITLES[t]} {PAPER_BUDGET[t] / 1000:g}k" for t in tasks)
+        + ". A cut cell's numbers are what it reached by then, never extrapolated.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]]:
+    by_step: dict[int, list[float]] = defaultdict(list)
+    for rows in cell.seeds.values():
+        for r in rows:
+            by_step[int(r["env_step"])].append(100 * float(r["success"]))
+    steps = sorted(by_step)
+    mean = [sum(by_step[s]) / len(by_step[s]) for s in steps]
+    return steps, mean, [min(by_step[s]) for s in steps], [max(by_step[s]) for s in steps]
+
+
+def _plot_cells(ax, cells: list[Cell]) -> None:
+    for cell in cells:
+        steps, mean, low, high = _curve(cell)
+        label = (
+            f"{method_label(cell.method)} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
+        )
+        (line,) = ax.plot(steps, mean, marker=".", lw=1.2, label=label)
+        if len(cell.seeds) > 1:
+            ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.15)
+    ax.set(xlabel="online env steps", ylabel="success % (final step)", ylim=(-5, 105))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6.5, loc="best")
+
+
+def _transition_steps(cell: Cell) -> int:
+    cfg = next(iter(cell.configs.values()), {})
+    return int(cfg.get("policy", {}).get("transition_steps", 0) or 0)
+
+
+def write_figures(cells: list[Cell], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for task in TASKS:
+        group = sorted((c for c in cells if c.task == task), key=_sort_key)
+        if not group:
+            continue
+        modes = sorted({c.obs for c in group}, reverse=True)  # pixels first
+        fig, axes = plt.subplots(1, len(modes), figsize=(6.5 * len(modes), 4), squeeze=False)
+        for ax, mode in zip(axes[0], modes, strict=True):
+            _plot_cells(ax, [c for c in group if c.obs == mode])
+            ax.set_title(f"{TASK_TITLES[task]} ({mode}): mean, band = min–max over seeds", fontsize=9)
+        fig.tight_layout()
+        written.append(_save(fig, out / f"curves_{task}.png"))
+
+    ablation = [c for c in cells if c.task == "reach" and c.method in ABLATION]
+    if ablation:
+        modes = sorted({c.obs for c in ablation}, reverse=True)
+        fig, axes = plt.subplots(1, len(modes), figsize=(6.5 * len(modes), 4), squeeze=False)
+        for ax, mode in zip(axes[0], modes, strict=True):
+            group = sorted((c for c in ablation if c.obs == mode), key=lambda c: ABLATION.index(c.method))
+            _plot_cells(ax, group)
+            o2o = next((c for c in group if c.method == "o2o"), None)
+            if o2o is not None and _transition_steps(o2o):
+                ax.axvspan(0, _transition_steps(o2o), color="grey", alpha=0.12, label="O2O transition")
+                ax.legend(fontsize=6.5, loc="best")
+            ax.set_title(f"Reach ({mode}): offline-to-online ablation", fontsize=9)
+        fig.tight_layout()
+        written.append(_save(fig, out / "ablation_reach.png"))
+
+    gsi = [c for c in cells if c.task == "pick_and_place" and c.obs == "pixels" and c.method in GSI_FIGURE]
+    if gsi:
+        fig, ax = plt.subplots(figsize=(6.5, 4))
+        _plot_cells(ax, sorted(gsi, key=lambda c: GSI_FIGURE.index(c.method)))
+        ax.set_title("PickAndPlace (pixels): GSI x expert / non-expert encoder", fontsize=9)
+        fig.tight_layout()
+        written.append(_save(fig, out / "gsi_pick_and_place.png"))
+    return written
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    tmp = path.with_name(f".{path.name}.partial.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def aggregate(results: Path) -> dict[str, Any]:
+    """Write table.md, the figures and cells.json into ``results``; returns what was written."""
+    results = Path(results)
+    cells = load_cells(results)
+    if not cells:
+        raise FileNotFoundError(
+            f"no benchmark cells under {results} (expected <task>/<cell>/seed<k>/eval.jsonl)"
+        )
+    table = table_markdown(cells)
+    (results / "table.md").write_text(table)
+    figures = write_figures(cells, results)
+    summary = {f"{c.task}/{c.cell}": {f"seed{s}": asdict(m) for s, m in c.metrics().items()} for c in cells}
+    (results / "cells.json").write_text(json.dumps(summary, indent=2))
+    return {"table": results / "table.md", "figures": figures, "cells": len(cells)}

@@ -1,0 +1,115 @@
+"""The benchmark: cell configs, metrics on synthetic logs with known answers, the table and the plots."""
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from lerobot_o2o.bench.cells import compose, methods
+from lerobot_o2o.bench.metrics import cell_metrics, summarize
+from lerobot_o2o.bench.report import aggregate, load_cells, table_markdown
+
+
+def rows(successes, every=1000):
+    return [{"env_step": i * every, "success": s} for i, s in enumerate(successes)]
+
+
+def test_steps_to_90_convergence_and_final_on_a_known_curve():
+    m = cell_metrics(rows([0.4, 0.2, 0.6, 0.95, 0.85, 1.0, 0.95, 1.0]))
+    assert m.steps_to_90 == 3000  # the first eval at >= 90%
+    # final = mean(1.0, 0.95, 1.0) = 0.9833; 0.85 at 4000 is outside the 5-point band, 5000 on are inside
+    assert m.final_success == pytest.approx((1.0 + 0.95 + 1.0) / 3)
+    assert m.steps_to_convergence == 5000
+    assert m.offline_end_success == 0.4 and m.online_steps == 7000
+
+
+def test_never_reaching_90_and_a_flat_curve():
+    m = cell_metrics(rows([0.0, 0.1, 0.0, 0.05]))
+    assert m.steps_to_90 is None
+    assert m.final_success == pytest.approx(0.05)
+    assert m.steps_to_convergence == 0  # every eval is within 5 points of 5%
+    noisy_end = cell_metrics(rows([0.0, 0.5, 1.0, 0.6]))  # final 70%; the last eval is 10 points away
+    assert noisy_end.steps_to_convergence is None
+
+
+def test_summary_over_seeds_counts_never_as_infinitely_late():
+    assert summarize([4000, 6000, 5000]).steps() == "5.0k [4.0k–6.0k]"
+    assert summarize([4000, None, 5000]).steps() == "5.0k [4.0k–never]"
+    assert summarize([None, None, 3000]).steps() == "never"
+    assert math.isinf(summarize([None]).median)
+    assert summarize([0.9, 1.0, 0.95]).percent() == "95 [90–100]"
+    with pytest.raises(ValueError):
+        summarize([])
+
+
+def write_cell(root: Path, task, cell, seed, successes, transition=0):
+    d = root / task / cell / f"seed{seed}"
+    d.mkdir(parents=True)
+    (d / "eval.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows(successes)))
+    (d / "train_config.json").write_text(json.dumps({"policy": {"transition_steps": transition}}))
+
+
+def test_aggregate_writes_the_table_with_paper_numbers_and_renders_every_figure(tmp_path):
+    for seed, curve in enumerate(
+        [[0.4, 0.9, 1.0, 1.0, 1.0], [0.3, 0.5, 0.9, 1.0, 1.0], [0.2, 0.1, 0.2, 0.3, 0.2]]
+    ):
+        write_cell(tmp_path, "reach", "o2o", seed, curve, transition=2000)
+    write_cell(tmp_path, "reach", "td3_state", 0, [0.0, 0.0, 0.1, 0.0, 0.0])
+    write_cell(tmp_path, "reach", "bc_td3", 0, [0.3, 0.0, 0.0, 0.0, 0.0])
+    write_cell(tmp_path, "pick_and_place", "o2o", 0, [0.0, 0.1, 0.2, 0.3, 0.4])
+    write_cell(tmp_path, "pick_and_place", "o2o_no_gsi", 0, [0.0, 0.0, 0.1, 0.1, 0.2])
+    written = aggregate(tmp_path)
+    table = (tmp_path / "table.md").read_text()
+    o2o_row = next(line for line in table.splitlines() if line.startswith("| O2O with GSI | pixels"))
+    # reach: steps to 90 = 1k, 2k, never -> median 2.0k; final 100, 100, 23 -> median 100; cut at 4k < 16k
+    assert "2.0k [1.0k–never]" in o2o_row and "(3 seeds, cut at 4k)" in o2o_row
+    assert "| O2O with GSI (paper) | pixels | 4k / 10k / 100 | 42k / 52k / 100 |" in table
+    assert any(line.startswith("| TD3 -> TD3 | state") for line in table.splitlines())
+    names = sorted(p.name for p in written["figures"])
+    assert names == [
+        "ablation_reach.png",
+        "curves_pick_and_place.png",
+        "curves_reach.png",
+        "gsi_pick_and_place.png",
+    ]
+    assert all(p.stat().st_size > 5000 for p in written["figures"])
+    cells = json.loads((tmp_path / "cells.json").read_text())
+    assert cells["reach/o2o"]["seed0"]["steps_to_90"] == 1000
+
+
+def test_table_without_cells_is_an_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no benchmark cells"):
+        aggregate(tmp_path)
+    assert table_markdown(load_cells(tmp_path)).count("(paper)") == 3  # an empty table still shows the paper
+
+
+@pytest.mark.parametrize("method", methods())
+def test_every_method_composes_a_valid_training_config(method):
+    import draccus
+
+    import lerobot_policy_o2o  # noqa: F401
+    from lerobot_o2o.rl.trainer import TrainConfig
+
+    for obs in ("state", "pixels"):
+        try:
+            config = compose("reach", method, obs)
+        except ValueError as err:
+            assert obs == "state" and "no state-observation mode" in str(err)
+            continue
+        cfg = draccus.decode(TrainConfig, config)
+        assert cfg.task == "reach"
+        if method == "ferm":
+            assert cfg.policy.type == "ferm_sac" and not hasattr(cfg.policy, "alpha")
+            assert cfg.policy.encoder_path == config["policy"].get("encoder_path")
+        if method in ("td3bc_td3", "td3", "bc_td3"):
+            assert cfg.policy.transition_steps == 0
+        if method == "o2o_no_gsi" and obs == "pixels":
+            assert cfg.policy.encoder_path == "outputs/encoders/reach_expert_no_gsi"
+
+
+def test_unknown_method_and_obs_are_refused():
+    with pytest.raises(ValueError, match="unknown method 'sac2'"):
+        compose("reach", "sac2")
+    with pytest.raises(ValueError, match="obs='rgb'"):
+        compose("reach", "o2o", "rgb")
