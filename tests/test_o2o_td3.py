@@ -373,3 +373,23 @@ def test_updates_per_step_keeps_the_schedule_on_env_steps(tmp_path):
     rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
     assert rows[1]["bc_weight"] == pytest.approx(0.25)  # t = 20 offline + 30 env steps, as with 1 update
     assert rows[-1]["update"] == 20 + 2 * 60
+
+
+def test_state_std_is_floored_and_normalised_states_are_clipped():
+    from lerobot_o2o.policies.feature_policy import floor_state_std
+
+    policy = state_policy(state_std_floor=0.01, state_clip=10.0)
+    stats = {
+        "observation.state": {"mean": np.zeros(10), "std": np.array([0.08] * 3 + [1e-4, 0.0] + [0.005] * 5)},
+        "action": {"mean": np.zeros(4), "std": np.zeros(4)},
+    }
+    floored = floor_state_std(policy.config, stats)
+    assert floored["observation.state"]["std"].min() == pytest.approx(0.01)
+    assert floored["observation.state"]["std"][0] == pytest.approx(0.08)  # real spreads are kept
+    assert floored["action"]["std"].max() == 0.0  # only the state inputs
+    assert stats["observation.state"]["std"][4] == 0.0  # the caller's stats are not modified
+    batch = {
+        "observation.state": torch.full((2, 10), 500.0),
+        "observation.environment_state": torch.zeros(2, 6),
+    }
+    assert policy.observation_features(batch).max().item() == 10.0

@@ -33,6 +33,14 @@ class FeaturePolicyConfig(PreTrainedConfig):
     finetune_encoder: bool = False
     # Feed the robot's proprioception (observation.state) beside the encoder features in pixel mode.
     use_agent_pos: bool = True
+    # Deviation (found by measurement, README): states are normalised with std floored at this value, in
+    # the state's own units (metres, metres per step). Ten demos leave some dimensions nearly constant
+    # (Reach's closed fingers: std 1e-4 and 0; their velocities 1e-4): with the raw std, physics jitter
+    # online became normalised values of ~100 and wrecked the actor and critics off the demo states.
+    state_std_floor: float = 0.01
+    # Normalised states are clipped to [-state_clip, state_clip] (HER's clip_range idea; 0 = no clip):
+    # the demo statistics cover a narrow slice of what online exploration visits.
+    state_clip: float = 10.0
     # Images pass unchanged (the encoder takes uint8-range images itself); states are mean/std normalised
     # with the dataset's statistics; Fetch actions are already in [-1, 1].
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -92,6 +100,23 @@ class FeaturePolicyConfig(PreTrainedConfig):
     @property
     def camera_keys(self) -> list[str]:
         return [k for k, ft in self.input_features.items() if ft.type is FeatureType.VISUAL]
+
+
+def floor_state_std(config: FeaturePolicyConfig, stats: dict[str, dict[str, Any]] | None) -> Any:
+    """Dataset statistics with the std of the policy's state inputs floored at ``config.state_std_floor``."""
+    if stats is None or not config.state_std_floor:
+        return stats
+    out = dict(stats)
+    for key in STATE_KEYS:
+        if key in out and "std" in out[key]:
+            std = out[key]["std"]
+            floored = (
+                std.clamp(min=config.state_std_floor)
+                if isinstance(std, torch.Tensor)
+                else np.maximum(np.asarray(std), config.state_std_floor)
+            )
+            out[key] = {**out[key], "std": floored}
+    return out
 
 
 def mlp(in_dim: int, out_dim: int, hidden: list[int], layer_norm: bool = False) -> nn.Sequential:
@@ -159,7 +184,8 @@ class FeaturePolicy(PreTrainedPolicy):
             else:
                 with torch.no_grad():
                     parts.append(self.encoder(images, random_crop=random_crop))
-        parts += [batch[k] for k in self.config.state_keys]
+        clip = self.config.state_clip
+        parts += [batch[k].clamp(-clip, clip) if clip else batch[k] for k in self.config.state_keys]
         return torch.cat(parts, dim=-1)
 
     # -- acting: subclasses give act (deterministic) and explore (the behaviour policy) -----------------

@@ -1,6 +1,7 @@
 """O2O-TD3's pre/post-processing: LeRobot's default pipeline (rename, batch, device, normalise; unnormalise,
 to CPU). States are mean/std-normalised with the dataset's statistics; images and actions pass unchanged
-(the encoder reads [0, 1] images itself; Fetch actions are already in [-1, 1])."""
+(the encoder reads [0, 1] images itself; Fetch actions are already in [-1, 1]). The std of the states is
+floored first (``FeaturePolicyConfig.state_std_floor``)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from typing import Any
 import torch
 from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
 
+from lerobot_o2o.policies.feature_policy import floor_state_std
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 
 
@@ -18,4 +20,5 @@ def make_o2o_td3_pre_post_processors(
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
-    return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)
+    stats = floor_state_std(config, dataset_stats)  # see FeaturePolicyConfig.state_std_floor
+    return make_default_pre_post_processors(config, stats, normalizer_device=config.device)
