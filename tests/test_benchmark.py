@@ -113,3 +113,74 @@ def test_unknown_method_and_obs_are_refused():
         compose("reach", "sac2")
     with pytest.raises(ValueError, match="obs='rgb'"):
         compose("reach", "o2o", "rgb")
+
+
+SMOKE_ARGS = [
+    "--policy.offline_steps=50",
+    "--eval.every=100",
+    "--eval.episodes=2",
+    "--checkpoint_every=100",
+    "--batch_size=64",
+]
+
+
+@pytest.mark.slow
+def test_every_state_method_runs_a_few_hundred_steps_end_to_end_and_aggregates(tmp_path):
+    from lerobot_o2o.bench.cells import run_cell
+
+    state_methods = ["o2o", "td3", "bc_td3", "td3bc_td3", "ferm"]
+    for method in state_methods:
+        out = run_cell(
+            "reach",
+            method,
+            seed=0,
+            obs="state",
+            online_steps=200,
+            results_root=tmp_path / "results",
+            runs_root=tmp_path / "runs",
+            extra_args=SMOKE_ARGS,
+        )
+        rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+        assert [r["env_step"] for r in rows] == [0, 100, 200], method
+        assert not (out / "checkpoint").exists()  # results stay light; the run keeps the checkpoint
+        assert (tmp_path / "runs" / "reach" / f"{method}_state" / "seed0" / "checkpoint").exists()
+        saved = json.loads((out / "train_config.json").read_text())
+        assert saved["seed"] == 0 and saved["online_steps"] == 200
+    bc = json.loads((tmp_path / "results/reach/bc_td3_state/seed0/train_config.json").read_text())
+    assert bc["policy"]["offline_objective"] == "bc" and bc["policy"]["transition_steps"] == 0
+    written = aggregate(tmp_path / "results")
+    assert written["cells"] == len(state_methods)
+    table = (tmp_path / "results" / "table.md").read_text()
+    assert table.count("| state |") == len(state_methods)
+
+
+@pytest.mark.slow
+def test_the_no_gsi_ablation_trains_on_its_encoders_two_views(tmp_path):
+    from lerobot_o2o.bench.cells import run_cell
+    from lerobot_o2o.encoders.checkpoint import save_encoder
+    from lerobot_o2o.encoders.config import CurlConfig
+    from lerobot_o2o.encoders.model import PixelEncoder
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    curl = CurlConfig(cameras=["global", "wrist"], num_filters=4, feature_dim=16, updates=0)  # plumbing only
+    save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder_no_gsi")
+    run_cell(
+        "reach",
+        "o2o_no_gsi",
+        seed=0,
+        obs="pixels",
+        online_steps=20,
+        results_root=tmp_path / "results",
+        runs_root=tmp_path / "runs",
+        extra_args=[
+            f"--policy.encoder_path={tmp_path / 'encoder_no_gsi'}",
+            "--policy.offline_steps=5",
+            "--eval.every=20",
+            "--eval.episodes=1",
+            "--checkpoint_every=20",
+            "--num_crops=1",
+            "--batch_size=16",
+        ],
+    )
+    policy = O2OTD3Policy.from_pretrained(tmp_path / "runs" / "reach" / "o2o_no_gsi" / "seed0" / "policy")
+    assert policy.config.camera_keys == ["observation.images.global", "observation.images.wrist"]

@@ -1,0 +1,204 @@
+"""Throughput of the RL side: one update of O2O-TD3 / FERM-SAC / LeRobot's SAC on the same batch, and
+end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and FERM in the same process.
+
+    python benchmarks/throughput.py                 # both parts -> benchmarks/results/throughput.json
+    python benchmarks/throughput.py --part updates  # the update micro-benchmark only (~1 min)
+
+The batch: 256 (O2O-TD3's batch size) transitions of 266-d features (the frozen 256-d CURL output + the
+10-d robot state), 4-d actions. LeRobot's SAC (``lerobot.rl.algorithms.sac.SACAlgorithm`` with a
+``GaussianActorConfig`` actor) reads the same features as its ``observation.state`` with no image encoder,
+and its default critic/actor MLPs (256-256); ``ferm_sac`` is timed at FERM's 1024-1024 and at 256-256.
+The end-to-end part needs ``outputs/encoders/reach_expert`` (``lerobot-o2o-pretrain``).
+"""
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+OBS_DIM, ACTION_DIM, BATCH = 266, 4, 256
+
+
+def _features():
+    from lerobot.configs import FeatureType, PolicyFeature
+
+    return (
+        {
+            "observation.state": PolicyFeature(FeatureType.STATE, (10,)),
+            "observation.environment_state": PolicyFeature(FeatureType.ENV, (OBS_DIM - 10,)),
+        },
+        {"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))},
+    )
+
+
+def _batch(seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "obs": torch.randn(BATCH, OBS_DIM, generator=g),
+        "action": torch.rand(BATCH, ACTION_DIM, generator=g) * 2 - 1,
+        "reward": -torch.ones(BATCH),
+        "next_obs": torch.randn(BATCH, OBS_DIM, generator=g),
+        "terminal": torch.zeros(BATCH),
+    }
+
+
+def _time(step, repeats: int, warmup: int = 10) -> float:
+    for _ in range(warmup):
+        step()
+    times = []
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        step()
+        times.append(time.perf_counter() - tic)
+    return 1000 * statistics.median(times)
+
+
+def _ours(policy, loss_fn, b):
+    optim = policy.make_optimizer()
+
+    def step():
+        loss, _ = loss_fn(b)
+        optim.zero_grad(set_to_none=True)
+        loss.backward()
+        optim.step()
+        policy.update()
+
+    return step
+
+
+def update_benchmark(repeats: int) -> dict:
+    from lerobot.policies.gaussian_actor.configuration_gaussian_actor import GaussianActorConfig
+    from lerobot.policies.gaussian_actor.modeling_gaussian_actor import GaussianActorPolicy
+    from lerobot.rl.algorithms.sac.configuration_sac import SACAlgorithmConfig
+    from lerobot.rl.algorithms.sac.sac_algorithm import SACAlgorithm
+
+    from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
+    from lerobot_o2o.policies.ferm_sac.modeling_ferm_sac import FermSACPolicy
+    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    inputs, outputs = _features()
+    b = _batch()
+    results = {}
+    td3 = O2OTD3Policy(O2OTD3Config(device="cpu", input_features=inputs, output_features=outputs))
+    results["o2o_td3 (256-256, policy delay 2)"] = _time(
+        _ours(td3, lambda b: td3.td3_loss(**b, bc_weight=0.5), b), repeats
+    )
+    for hidden in ([256, 256], [1024, 1024]):
+        cfg = FermSACConfig(device="cpu", hidden_dims=hidden, input_features=inputs, output_features=outputs)
+        sac = FermSACPolicy(cfg)
+        results[f"ferm_sac ({hidden[0]}-{hidden[1]}, actor every 2)"] = _time(
+            _ours(sac, lambda b, sac=sac: sac.sac_loss(**b), b), repeats
+        )
+
+    # LeRobot's SAC on the same features: observation.state = the 266-d vector, no image encoder.
+    from lerobot.configs import FeatureType, PolicyFeature
+
+    lr_cfg = GaussianActorConfig(
+        device="cpu",
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (OBS_DIM,))},
+        output_features=outputs,
+        dataset_stats=None,
+    )
+    actor = GaussianActorPolicy(lr_cfg)
+    algo_cfg = SACAlgorithmConfig.from_policy_config(lr_cfg)
+    algo_cfg.policy_update_freq = 2  # like ours: the actor every second update
+    algo = SACAlgorithm(actor, algo_cfg)
+    algo.make_optimizers_and_scheduler()
+    lr_batch = {
+        "action": b["action"],
+        "reward": b["reward"],
+        "state": {"observation.state": b["obs"]},
+        "next_state": {"observation.state": b["next_obs"]},
+        "done": b["terminal"],
+    }
+
+    def lerobot_step():
+        algo.update(iter([lr_batch]))
+
+    results["lerobot SAC (its default 256-256 MLPs, policy_update_freq 2)"] = _time(lerobot_step, repeats)
+    base = results["o2o_td3 (256-256, policy delay 2)"]
+    return {
+        "ms_per_update": {k: round(v, 2) for k, v in results.items()},
+        "ratio_to_o2o_td3": {k: round(v / base, 2) for k, v in results.items()},
+        "batch": BATCH,
+        "feature_dim": OBS_DIM,
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+def end_to_end(online_steps: int) -> dict:
+    from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
+    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+    from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig, train
+
+    encoder = ROOT / "outputs" / "encoders" / "reach_expert"
+    if not encoder.exists():
+        raise SystemExit(
+            f"{encoder} is missing: run lerobot-o2o-pretrain --config_path=configs/pretrain/reach.json"
+        )
+    out = {}
+    for name, policy in (
+        (
+            "o2o_td3",
+            O2OTD3Config(device="cpu", encoder_path=str(encoder), offline_steps=0, transition_steps=0),
+        ),
+        ("ferm_sac (1024-1024)", FermSACConfig(device="cpu", encoder_path=str(encoder))),
+    ):
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = TrainConfig(
+                task="reach",
+                dataset=DatasetConfig(root=str(ROOT / "datasets" / "reach_expert")),
+                policy=policy,
+                online_steps=online_steps,
+                batch_size=256 if name == "o2o_td3" else 128,
+                eval=EvalConfig(every=10 * online_steps, episodes=1),
+                checkpoint_every=10 * online_steps,
+                output_dir=str(Path(tmp) / "run"),
+            )
+            run = train(cfg)
+            summary = json.loads((run / "summary.json").read_text())
+        out[name] = {
+            "online_env_steps_per_s": round(summary["online_env_steps_per_s"], 1),
+            "updates_per_s": round(summary["updates_per_s"], 1),
+            "online_steps": online_steps,
+        }
+    return out
+
+
+def main() -> None:
+    sys.path.insert(0, str(ROOT))
+    import lerobot_policy_o2o  # noqa: F401
+
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--part", choices=["updates", "e2e", "all"], default="all")
+    parser.add_argument("--repeats", type=int, default=100)
+    parser.add_argument("--online_steps", type=int, default=500)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (the trainer's default is 1)")
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "throughput.json")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    result = json.loads(args.out.read_text()) if args.out.exists() else {}
+    if args.part in ("updates", "all"):
+        result["updates"] = update_benchmark(args.repeats)
+        print(json.dumps(result["updates"], indent=2))
+    if args.part in ("e2e", "all"):
+        result["end_to_end_pixels_reach"] = end_to_end(args.online_steps)
+        print(json.dumps(result["end_to_end_pixels_reach"], indent=2))
+    result["note"] = (
+        "medians on this machine kind (2 CPU cores); other jobs may have shared the cores: compare within one run"
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
