@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 export MUJOCO_GL ?= egl
 
-.PHONY: setup quickstart test lint format benchmark contact-sheets datasets
+.PHONY: setup quickstart test lint format benchmark table contact-sheets datasets
 
 setup:  ## apt GL packages, .venv (Python 3.12), editable install with dev extras
 	bash scripts/setup.sh
@@ -31,3 +31,7 @@ benchmark:  ## env throughput, render cost, expert success, recording time (minu
 	$(PY) benchmarks/env_throughput.py
 	$(PY) benchmarks/expert_success.py
 	$(PY) benchmarks/record_time.py
+	$(PY) benchmarks/throughput.py
+
+table:  ## aggregate every benchmark cell in benchmarks/results/ into table.md + figures (cells: benchmarks/run_cell.py)
+	$(PY) benchmarks/aggregate.py

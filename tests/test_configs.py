@@ -18,7 +18,11 @@ def config_classes():
     return {"record": RecordConfig, "o2o": TrainConfig, "pretrain": PretrainConfig}
 
 
-@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*/*.json")), ids=lambda p: f"{p.parent.name}/{p.name}")
+# configs/methods/ are overrides, not CLI configs: tests/test_benchmark.py composes and parses each of them.
+CLI_CONFIGS = sorted(p for p in CONFIGS.glob("*/*.json") if p.parent.name != "methods")
+
+
+@pytest.mark.parametrize("path", CLI_CONFIGS, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_shipped_config_parses(path):
     classes = config_classes()
     assert path.parent.name in classes, f"no config class known for configs/{path.parent.name}/"
