@@ -117,6 +117,7 @@ def test_unknown_method_and_obs_are_refused():
 
 SMOKE_ARGS = [
     "--policy.offline_steps=50",
+    "--log_every=25",  # the offline progress bar's metrics line runs too
     "--eval.every=100",
     "--eval.episodes=2",
     "--checkpoint_every=100",

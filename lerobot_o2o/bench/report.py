@@ -45,7 +45,7 @@ METHOD_ORDER = (
     "o2o_no_gsi",
     "o2o",
 )
-ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o")
+ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o", "o2o_warmup")
 GSI_FIGURE = ("o2o", "o2o_no_gsi", "o2o_nonexpert", "o2o_nonexpert_no_gsi")
 
 

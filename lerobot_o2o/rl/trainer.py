@@ -36,6 +36,7 @@ from lerobot_o2o.rl.evaluate import evaluate
 from lerobot_o2o.utils.io import partial_path, replace_dir
 
 log = logging.getLogger(__name__)
+LOGGED = ("critic_loss", "q_mean", "bc_mse")  # training metrics on the offline progress bar
 
 
 @dataclass
@@ -249,12 +250,13 @@ class Trainer:
         from tqdm import tqdm
 
         pcfg = self.policy.config
-        with tqdm(total=pcfg.offline_steps, initial=self.t, desc="offline TD3+BC", unit="upd") as bar:
+        desc = f"offline ({getattr(pcfg, 'offline_objective', pcfg.type)})"
+        with tqdm(total=pcfg.offline_steps, initial=self.t, desc=desc, unit="upd") as bar:
             while self.t < pcfg.offline_steps:
                 info = self.update(self.t + 1)
                 bar.update(1)
-                if self.t % self.cfg.log_every == 0:
-                    bar.set_postfix(critic=f"{info['critic_loss']:.3f}", q=f"{info['q_mean']:.2f}")
+                if self.t % self.cfg.log_every == 0:  # (BC-only offline updates have no critic terms)
+                    bar.set_postfix({k: f"{v:.3f}" for k, v in info.items() if k in LOGGED})
 
     def run_online(self) -> None:
         from tqdm import tqdm
