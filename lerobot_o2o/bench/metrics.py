@@ -8,6 +8,7 @@ of deterministic evaluation episodes (fixed reset seeds) that end in success at 
 - final success: the mean of the last 3 evaluations.
 - steps to convergence: the first evaluated step from which every later evaluation stays within 5 points of
   the final success (None: the last evaluations themselves differ from it by more).
+- the hand-over: success at the end of the offline phase (step 0) and the lowest success after it.
 Over seeds: the median and the range (min-max); a seed that never got there counts as infinitely late.
 """
 
@@ -32,6 +33,7 @@ class CellMetrics:
     final_success: float
     online_steps: int  # the last evaluated env step (the budget the cell reached)
     offline_end_success: float | None  # the evaluation at env step 0, when there is one
+    lowest_after_offline: float | None  # the lowest success of the evaluations after step 0 (the hand-over)
 
 
 def read_eval_log(path: Path) -> list[dict[str, Any]]:
@@ -52,7 +54,8 @@ def cell_metrics(rows: list[dict[str, Any]]) -> CellMetrics:
             break
         converged = steps[i]
     offline_end = next((v for s, v in zip(steps, success, strict=True) if s == 0), None)
-    return CellMetrics(to_90, converged, final, steps[-1], offline_end)
+    later = [v for s, v in zip(steps, success, strict=True) if s > 0]
+    return CellMetrics(to_90, converged, final, steps[-1], offline_end, min(later) if later else None)
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,7 @@ class Summary:
 
 
 def _k(steps: float) -> str:
-    return f"{steps / 1000:.1f}k"
+    return "0" if steps == 0 else f"{steps / 1000:.1f}k"
 
 
 def summarize(values: list[float | None]) -> Summary:

@@ -44,6 +44,7 @@ METHOD_ORDER = (
     "o2o_nonexpert",
     "o2o_no_gsi",
     "o2o",
+    "o2o_warmup",
 )
 ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o", "o2o_warmup")
 GSI_FIGURE = ("o2o", "o2o_no_gsi", "o2o_nonexpert", "o2o_nonexpert_no_gsi")
@@ -84,13 +85,14 @@ def load_cells(results: Path) -> list[Cell]:
     return cells
 
 
-def method_label(method: str) -> str:
+def method_label(method: str, obs: str = "pixels") -> str:
     from lerobot_o2o.bench.cells import load_method
 
     try:
-        return load_method(method)["label"]
+        label = load_method(method)["label"]
     except ValueError:
         return method
+    return label.replace(" with GSI", "") if obs == "state" else label  # no cameras in the state mode
 
 
 def _sort_key(cell: Cell) -> tuple[int, int, str]:
@@ -136,17 +138,48 @@ def table_markdown(cells: list[Cell]) -> str:
             )
             budget = min(x.online_steps for x in m)
             cut = "" if budget >= PAPER_BUDGET[task] else f", cut at {budget / 1000:g}k"
-            entries.append(f"{text} ({len(m)} seeds{cut})")
-        lines.append(f"| {method_label(any_cell.method)} | {any_cell.obs} | " + " | ".join(entries) + " |")
+            entries.append(f"{text} ({len(m)} seed{'s' * (len(m) > 1)}{cut})")
+        lines.append(
+            f"| {method_label(any_cell.method, any_cell.obs)} | {any_cell.obs} | "
+            + " | ".join(entries)
+            + " |"
+        )
     for label, row in PAPER_TABLE.items():
         lines.append(f"| {label} (paper) | pixels | " + " | ".join(_paper_cell(row[t]) for t in tasks) + " |")
     lines += [
         "",
-        'Paper budgets used for "cut at": the largest step count the paper\'s table reports per task '
+        'Paper budgets used for "cut at": the largest step count the paper\'s table reports per task: '
         + ", ".join(f"{TASK_TITLES[t]} {PAPER_BUDGET[t] / 1000:g}k" for t in tasks)
         + ". A cut cell's numbers are what it reached by then, never extrapolated.",
     ]
+    lines += handover_lines(cells)
     return "\n".join(lines) + "\n"
+
+
+def handover_lines(cells: list[Cell]) -> list[str]:
+    """The offline -> online hand-over per cell: end-of-offline success, the lowest after it, final."""
+    rows = []
+    for cell in sorted(cells, key=_sort_key):
+        m = [x for x in cell.metrics().values() if x.offline_end_success is not None]
+        if not m or all(x.lowest_after_offline is None for x in m):
+            continue
+        start = summarize([x.offline_end_success for x in m]).percent()
+        low = summarize([x.lowest_after_offline for x in m if x.lowest_after_offline is not None]).percent()
+        final = summarize([x.final_success for x in m]).percent()
+        rows.append(
+            f"| {TASK_TITLES[cell.task]} | {method_label(cell.method, cell.obs)} | {cell.obs} | {start} | {low} | {final} |"
+        )
+    if not rows:
+        return []
+    return [
+        "",
+        "The offline → online hand-over (success %, median [min–max] over seeds): at the end of the offline "
+        "phase (online step 0), the lowest evaluation after it, and final.",
+        "",
+        "| task | method | obs | end of offline | lowest after | final |",
+        "|---|---|---|---|---|---|",
+        *rows,
+    ]
 
 
 def _curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]]:
@@ -162,9 +195,7 @@ def _curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]
 def _plot_cells(ax, cells: list[Cell]) -> None:
     for cell in cells:
         steps, mean, low, high = _curve(cell)
-        label = (
-            f"{method_label(cell.method)} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
-        )
+        label = f"{method_label(cell.method, cell.obs)} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
         (line,) = ax.plot(steps, mean, marker=".", lw=1.2, label=label)
         if len(cell.seeds) > 1:
             ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.15)
