@@ -214,3 +214,50 @@ class FeaturePolicy(PreTrainedPolicy):
 
     def get_optim_params(self) -> list[nn.Parameter]:
         return [p for p in self.parameters() if p.requires_grad]  # targets (and a frozen encoder) excluded
+
+    # -- pieces of the TD losses both policies share ------------------------------------------------
+    def td_target(
+        self, reward: Tensor, terminal: Tensor, next_value: Tensor, discount: Tensor | None = None
+    ) -> Tensor:
+        """``r + gamma * (1 - terminal) * V(s')``, clipped to the reward's range when configured.
+
+        ``discount`` (B,) replaces gamma per sample for n-step targets (gamma^k)."""
+        cfg = self.config
+        gamma = cfg.discount if discount is None else discount
+        y = reward + gamma * (1.0 - terminal.float()) * next_value
+        if cfg.clip_td_target:
+            low, high = (r / (1.0 - cfg.discount) for r in cfg.reward_range)
+            y = y.clamp(low, high)
+        return y
+
+    def critic_loss(
+        self, obs: Tensor, action: Tensor, y: Tensor, valid: Tensor | None
+    ) -> tuple[Tensor, Tensor]:
+        """Both critics' squared TD errors averaged over the valid samples; also returns Q1."""
+        valid = torch.ones_like(y) if valid is None else valid.float()
+        q1, q2 = self.critic(obs, action)
+        loss = (((q1 - y) ** 2 + (q2 - y) ** 2) * valid).sum() / valid.sum().clamp(min=1.0)
+        return loss, q1
+
+    def lerobot_train_batch(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """``lerobot-train``'s batch of (o_t, o_t+1) pairs (``observation_delta_indices``) as transitions."""
+        features = self.observation_features(batch, random_crop=self.encoder is not None)  # (B, 2, D)
+        pad_key = f"{(self.config.state_keys or self.config.camera_keys)[0]}_is_pad"
+        return {
+            "obs": features[:, 0],
+            "action": batch["action"],
+            "reward": batch["next.reward"].float(),
+            "next_obs": features[:, 1],
+            "terminal": torch.zeros_like(batch["next.reward"]),  # Fetch episodes end by time limit only
+            "valid": ~batch[pad_key][:, 1] if pad_key in batch else None,  # the last frame has no successor
+        }
+
+
+def make_feature_policy_pre_post_processors(config: FeaturePolicyConfig, dataset_stats: Any = None):
+    """LeRobot's default pipeline (rename, batch, device, normalise; unnormalise, to CPU) on statistics whose
+    state std is floored (``state_std_floor``)."""
+    from lerobot.processor import make_default_pre_post_processors
+
+    return make_default_pre_post_processors(
+        config, floor_state_std(config, dataset_stats), normalizer_device=config.device
+    )

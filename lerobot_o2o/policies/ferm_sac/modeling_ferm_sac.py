@@ -31,9 +31,6 @@ from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
 if TYPE_CHECKING:
     from lerobot_o2o.rl.buffer import Batch
 
-ACTION = "action"
-REWARD = "next.reward"
-
 
 class SquashedGaussianActor(nn.Module):
     def __init__(
@@ -121,19 +118,12 @@ class FermSACPolicy(FeaturePolicy):
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic + (every ``actor_update_freq``) actor and temperature losses, on feature batches."""
         cfg = self.config
-        valid = torch.ones_like(reward) if valid is None else valid.float()
         alpha = self.alpha.detach()
         with torch.no_grad():
             next_action, next_log_prob, _ = self.actor(next_obs)
             target_v = torch.min(*self.critic_target(next_obs, next_action)) - alpha * next_log_prob
-            gamma = cfg.discount if discount is None else discount
-            y = reward + gamma * (1.0 - terminal.float()) * target_v
-            if cfg.clip_td_target:
-                low, high = (r / (1.0 - cfg.discount) for r in cfg.reward_range)
-                y = y.clamp(low, high)
-        q1, q2 = self.critic(obs, action)
-        n = valid.sum().clamp(min=1.0)
-        critic_loss = (((q1 - y) ** 2 + (q2 - y) ** 2) * valid).sum() / n
+            y = self.td_target(reward, terminal, target_v, discount)
+        critic_loss, q1 = self.critic_loss(obs, action, y, valid)
         loss = critic_loss
         info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "alpha": alpha.item()}
 
@@ -149,17 +139,7 @@ class FermSACPolicy(FeaturePolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """``lerobot-train``'s step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
-        features = self.observation_features(batch, random_crop=self.encoder is not None)  # (B, 2, D)
-        pad_key = f"{(self.config.state_keys or self.config.camera_keys)[0]}_is_pad"
-        valid = ~batch[pad_key][:, 1] if pad_key in batch else None
-        return self.sac_loss(
-            obs=features[:, 0],
-            action=batch[ACTION],
-            reward=batch[REWARD].float(),
-            next_obs=features[:, 1],
-            terminal=torch.zeros_like(batch[REWARD]),  # Fetch episodes end by time limit only
-            valid=valid,
-        )
+        return self.sac_loss(**self.lerobot_train_batch(batch))
 
     def update(self) -> None:
         """After each optimizer step: count it, soft-update the critic targets every target_update_freq."""

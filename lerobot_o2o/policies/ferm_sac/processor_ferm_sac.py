@@ -6,9 +6,9 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
+from lerobot.processor import PolicyAction, PolicyProcessorPipeline
 
-from lerobot_o2o.policies.feature_policy import floor_state_std
+from lerobot_o2o.policies.feature_policy import make_feature_policy_pre_post_processors
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
 
 
@@ -18,5 +18,4 @@ def make_ferm_sac_pre_post_processors(
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
-    stats = floor_state_std(config, dataset_stats)  # see FeaturePolicyConfig.state_std_floor
-    return make_default_pre_post_processors(config, stats, normalizer_device=config.device)
+    return make_feature_policy_pre_post_processors(config, dataset_stats)

@@ -28,10 +28,6 @@ from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 if TYPE_CHECKING:
     from lerobot_o2o.rl.buffer import Batch
 
-ACTION = "action"
-REWARD = "next.reward"
-DONE = "next.done"
-
 
 class O2OTD3Policy(FeaturePolicy):
     config_class = O2OTD3Config
@@ -123,19 +119,13 @@ class O2OTD3Policy(FeaturePolicy):
             self._actor_updated = False  # the critics and their targets stay at their initialisation
             self._copy_actor_target = True  # ... the actor's target follows the cloned actor exactly
             return bc, {"bc_mse": bc.item(), "bc_weight": 1.0}
-        valid = torch.ones_like(reward) if valid is None else valid.float()
         with torch.no_grad():
             noise = (torch.randn_like(action) * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
             next_action = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
-            target_q = torch.min(*self.critic_target(next_obs, next_action))
-            gamma = cfg.discount if discount is None else discount
-            y = reward + gamma * (1.0 - terminal.float()) * target_q
-            if cfg.clip_td_target:
-                low, high = (r / (1.0 - cfg.discount) for r in cfg.reward_range)
-                y = y.clamp(low, high)
-        q1, q2 = self.critic(obs, action)
-        n = valid.sum().clamp(min=1.0)
-        critic_loss = (((q1 - y) ** 2 + (q2 - y) ** 2) * valid).sum() / n
+            y = self.td_target(
+                reward, terminal, torch.min(*self.critic_target(next_obs, next_action)), discount
+            )
+        critic_loss, q1 = self.critic_loss(obs, action, y, valid)
         info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "bc_weight": bc_weight}
         loss = critic_loss
 
@@ -160,18 +150,10 @@ class O2OTD3Policy(FeaturePolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """``lerobot-train``'s offline step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
-        features = self.observation_features(batch, random_crop=self.encoder is not None)  # (B, 2, D)
-        pad_key = f"{(self.config.state_keys or self.config.camera_keys)[0]}_is_pad"
-        valid = ~batch[pad_key][:, 1] if pad_key in batch else None
         t = int(self.num_updates) + 1
         return self.td3_loss(
-            obs=features[:, 0],
-            action=batch[ACTION],
-            reward=batch[REWARD].float(),
-            next_obs=features[:, 1],
-            terminal=torch.zeros_like(batch[REWARD]),  # Fetch episodes end by time limit only
+            **self.lerobot_train_batch(batch),
             bc_weight=self.bc_weight(t),
-            valid=valid,
             offline=t <= self.config.offline_steps,
         )
 
