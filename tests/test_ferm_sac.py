@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from lerobot.configs import FeatureType, PolicyFeature
+from policy_helpers import feature_batch, state_config
 
 import lerobot_policy_o2o  # noqa: F401  (registers ferm_sac)
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
@@ -17,30 +17,8 @@ REACH = ROOT / "datasets" / "reach_expert"
 
 
 def sac_policy(**kwargs) -> FermSACPolicy:
-    cfg = FermSACConfig(
-        device="cpu",
-        push_to_hub=False,
-        hidden_dims=[64, 64],
-        input_features={
-            "observation.state": PolicyFeature(FeatureType.STATE, (10,)),
-            "observation.environment_state": PolicyFeature(FeatureType.ENV, (6,)),
-        },
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))},
-        **kwargs,
-    )
     torch.manual_seed(0)
-    return FermSACPolicy(cfg)
-
-
-def feature_batch(n=32, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    return {
-        "obs": torch.randn(n, 16, generator=g),
-        "action": torch.rand(n, 4, generator=g) * 2 - 1,
-        "reward": -torch.ones(n),
-        "next_obs": torch.randn(n, 16, generator=g),
-        "terminal": torch.zeros(n),
-    }
+    return FermSACPolicy(state_config(FermSACConfig, hidden_dims=[64, 64], **kwargs))
 
 
 def test_squashed_gaussian_log_prob_matches_torch_distributions():

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
+from policy_helpers import feature_batch, state_config
 
 import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
@@ -19,29 +20,8 @@ REACH = ROOT / "datasets" / "reach_expert"
 
 
 def state_policy(**kwargs) -> O2OTD3Policy:
-    cfg = O2OTD3Config(
-        device="cpu",
-        push_to_hub=False,
-        input_features={
-            "observation.state": PolicyFeature(FeatureType.STATE, (10,)),
-            "observation.environment_state": PolicyFeature(FeatureType.ENV, (6,)),
-        },
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))},
-        **kwargs,
-    )
     torch.manual_seed(0)
-    return O2OTD3Policy(cfg)
-
-
-def feature_batch(n=32, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    return {
-        "obs": torch.randn(n, 16, generator=g),
-        "action": torch.rand(n, 4, generator=g) * 2 - 1,
-        "reward": -torch.ones(n),
-        "next_obs": torch.randn(n, 16, generator=g),
-        "terminal": torch.zeros(n),
-    }
+    return O2OTD3Policy(state_config(O2OTD3Config, **kwargs))
 
 
 def test_select_action_shape_and_range():

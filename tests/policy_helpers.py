@@ -1,0 +1,29 @@
+"""Helpers the policy tests share: state-mode features and random feature batches."""
+
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+
+STATE_INPUTS = {
+    "observation.state": PolicyFeature(FeatureType.STATE, (10,)),
+    "observation.environment_state": PolicyFeature(FeatureType.ENV, (6,)),
+}
+ACTION_OUTPUT = {"action": PolicyFeature(FeatureType.ACTION, (4,))}
+
+
+def state_config(config_class, **kwargs):
+    """A state-mode policy config (16-d observation features, 4-d actions) on the CPU."""
+    return config_class(
+        device="cpu", push_to_hub=False, input_features=STATE_INPUTS, output_features=ACTION_OUTPUT, **kwargs
+    )
+
+
+def feature_batch(n=32, seed=0):
+    """Random transitions on 16-d features, all rewards -1, no terminals."""
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "obs": torch.randn(n, 16, generator=g),
+        "action": torch.rand(n, 4, generator=g) * 2 - 1,
+        "reward": -torch.ones(n),
+        "next_obs": torch.randn(n, 16, generator=g),
+        "terminal": torch.zeros(n),
+    }
