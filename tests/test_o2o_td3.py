@@ -373,3 +373,14 @@ def test_state_std_is_floored_and_normalised_states_are_clipped():
         "observation.environment_state": torch.zeros(2, 6),
     }
     assert policy.observation_features(batch).max().item() == 10.0
+
+
+def test_online_episodes_end_at_fetchs_time_limit(smoke_run):
+    # 60 online steps: one 50-step episode, then a new one (its own reset frame). The env is built
+    # directly, which has no time limit of its own: without the trainer's TimeLimit it was one long episode.
+    with np.load(smoke_run / "checkpoint" / "buffer.npz") as buffer:
+        frames, demo_frames = len(buffer["states"]), 500  # 10 demo episodes x 50 frames
+        online = ~buffer["is_demo"]
+        starts = buffer["obs_idx"][online][1:] != buffer["next_idx"][online][:-1]
+    assert frames == demo_frames + 1 + 60 + 1
+    assert np.flatnonzero(starts).tolist() == [49]  # the 51st online transition starts a new episode

@@ -180,14 +180,21 @@ class Trainer:
         return FrozenEncoder.from_pretrained(pcfg.encoder_path).cameras
 
     def _make_env(self):
+        """The task env with Fetch's 50-step time limit: built directly, the env never truncates by itself
+        (gym.make adds the limit for registered ids), and online episodes must end like the demos' do."""
+        from gymnasium.wrappers import TimeLimit
+
         from lerobot_o2o.envs import O2OFetchEnv
+        from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
 
         pcfg = self.cfg.policy
         if pcfg.uses_pixels:
             cameras = [k.removeprefix("observation.images.") for k in pcfg.camera_keys]
             size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0]
-            return O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size)
-        return O2OFetchEnv(self.cfg.task, obs_type="state")
+            env = O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size)
+        else:
+            env = O2OFetchEnv(self.cfg.task, obs_type="state")
+        return TimeLimit(env, MAX_EPISODE_STEPS)
 
     def load_demos(self) -> None:
         """Every dataset episode becomes frames and transitions t -> t+1 (the last frame has no successor)."""
