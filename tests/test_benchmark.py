@@ -24,6 +24,11 @@ def test_steps_to_90_convergence_and_final_on_a_known_curve():
     assert m.offline_end_success == 0.4 and m.online_steps == 7000
 
 
+def test_success_carried_over_from_the_offline_phase_is_not_zero_steps_to_90():
+    m = cell_metrics(rows([0.95, 0.2, 0.5, 0.9, 1.0]))
+    assert m.steps_to_90 == 3000 and m.offline_end_success == 0.95 and m.lowest_after_offline == 0.2
+
+
 def test_never_reaching_90_and_a_flat_curve():
     m = cell_metrics(rows([0.0, 0.1, 0.0, 0.05]))
     assert m.steps_to_90 is None

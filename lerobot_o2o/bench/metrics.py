@@ -4,7 +4,8 @@ Every count is of **online env steps** (the ``env_step`` column of ``eval.jsonl`
 is the end of the offline phase, whose gradient updates are reported separately). Success is the fraction
 of deterministic evaluation episodes (fixed reset seeds) that end in success at their final step.
 
-- steps to 90%: the first evaluated step with success >= 90% (None: never).
+- steps to 90%: the first evaluated online step (> 0) with success >= 90% (None: never). Step 0 is left
+  out: success carried over from the offline phase is reported in the hand-over table, not as 0 steps.
 - final success: the mean of the last 3 evaluations.
 - steps to convergence: the first evaluated step from which every later evaluation stays within 5 points of
   the final success (None: the last evaluations themselves differ from it by more).
@@ -47,7 +48,7 @@ def cell_metrics(rows: list[dict[str, Any]]) -> CellMetrics:
     steps = [int(r["env_step"]) for r in rows]
     success = [float(r["success"]) for r in rows]
     final = statistics.fmean(success[-FINAL_EVALS:])
-    to_90 = next((s for s, v in zip(steps, success, strict=True) if v >= THRESHOLD - 1e-9), None)
+    to_90 = next((s for s, v in zip(steps, success, strict=True) if s > 0 and v >= THRESHOLD - 1e-9), None)
     converged = None
     for i in range(len(steps) - 1, -1, -1):  # walk back while the evaluations stay in the band
         if abs(success[i] - final) > CONVERGENCE_BAND + 1e-9:
