@@ -190,3 +190,14 @@ def test_the_no_gsi_ablation_trains_on_its_encoders_two_views(tmp_path):
     )
     policy = O2OTD3Policy.from_pretrained(tmp_path / "runs" / "reach" / "o2o_no_gsi" / "seed0" / "policy")
     assert policy.config.camera_keys == ["observation.images.global", "observation.images.wrist"]
+
+
+def test_a_cell_already_running_is_refused_with_its_lock_named(tmp_path):
+    from lerobot_o2o.bench.cells import run_cell
+
+    lock = tmp_path / "runs" / "reach" / "o2o_state" / "seed0.lock"
+    lock.parent.mkdir(parents=True)
+    lock.touch()
+    with pytest.raises(RuntimeError, match=r"already running .*seed0\.lock"):
+        run_cell("reach", "o2o", 0, "state", results_root=tmp_path / "results", runs_root=tmp_path / "runs")
+    assert lock.exists()  # someone else's lock is left alone

@@ -82,12 +82,29 @@ def run_cell(
     extra_args: list[str] | None = None,
 ) -> Path:
     """Run (or resume) one cell and copy its results into ``results_root``; returns the results folder."""
+    cell = cell_name(method, obs)
+    run_dir = Path(runs_root) / task / cell / f"seed{seed}"
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    lock = run_dir.parent / f"seed{seed}.lock"
+    try:
+        lock.open("x").close()  # one process per cell: two would resume and overwrite the same run
+    except FileExistsError:
+        raise RuntimeError(
+            f"cell {task}/{cell}/seed{seed} is already running ({lock} exists); if no process runs it "
+            "(a killed run leaves the lock behind), delete the lock and run again"
+        ) from None
+    try:
+        return _run_locked(task, method, seed, obs, online_steps, run_dir, results_root, extra_args)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _run_locked(task, method, seed, obs, online_steps, run_dir: Path, results_root, extra_args) -> Path:
     import draccus
 
     from lerobot_o2o.rl.trainer import TrainConfig, train
 
     cell = cell_name(method, obs)
-    run_dir = Path(runs_root) / task / cell / f"seed{seed}"
     config = compose(task, method, obs)
     if online_steps is not None:
         config["online_steps"] = online_steps
@@ -96,7 +113,6 @@ def run_cell(
     resume = (run_dir / "checkpoint" / "trainer_state.pt").exists()
     if run_dir.exists() and not resume:
         shutil.rmtree(run_dir)  # started but killed before its first checkpoint: nothing to keep
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
     config_path = run_dir.parent / f"seed{seed}.config.json"  # beside the run (train() wants run_dir empty)
     config_path.write_text(json.dumps(config, indent=2))
     args = [f"--config_path={config_path}", *(["--resume=true"] if resume else []), *(extra_args or [])]
