@@ -157,7 +157,9 @@ def test_every_state_method_runs_a_few_hundred_steps_end_to_end_and_aggregates(t
     written = aggregate(tmp_path / "results")
     assert written["cells"] == len(state_methods)
     table = (tmp_path / "results" / "table.md").read_text()
-    assert table.count("| state |") == len(state_methods)
+    main_rows = [line for line in table.splitlines() if "| state |" in line and "(1 seed" in line]
+    handover_rows = [line for line in table.splitlines() if line.startswith("| Reach |")]
+    assert len(main_rows) == len(handover_rows) == len(state_methods)
 
 
 @pytest.mark.slow
