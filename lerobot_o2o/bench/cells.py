@@ -94,17 +94,16 @@ def run_cell(
             "(a killed run leaves the lock behind), delete the lock and run again"
         ) from None
     try:
-        return _run_locked(task, method, seed, obs, online_steps, run_dir, results_root, extra_args)
+        return _run_locked(task, method, cell, seed, obs, online_steps, run_dir, results_root, extra_args)
     finally:
         lock.unlink(missing_ok=True)
 
 
-def _run_locked(task, method, seed, obs, online_steps, run_dir: Path, results_root, extra_args) -> Path:
+def _run_locked(task, method, cell, seed, obs, online_steps, run_dir: Path, results_root, extra_args) -> Path:
     import draccus
 
     from lerobot_o2o.rl.trainer import TrainConfig, train
 
-    cell = cell_name(method, obs)
     config = compose(task, method, obs)
     if online_steps is not None:
         config["online_steps"] = online_steps

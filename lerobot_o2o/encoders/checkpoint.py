@@ -78,6 +78,18 @@ def resolve_checkpoint(path_or_repo_id: str | Path, revision: str | None = None)
     return folder
 
 
+def _read_config(folder: Path) -> CurlConfig:
+    data = json.loads((folder / CONFIG_NAME).read_text())
+    if data.get("type") != "curl":
+        raise ValueError(f"{folder / CONFIG_NAME} is not a CURL encoder config (type={data.get('type')!r})")
+    return CurlConfig.from_dict(data)
+
+
+def load_encoder_config(path_or_repo_id: str | Path, revision: str | None = None) -> CurlConfig:
+    """A checkpoint's config alone (cameras, sizes), without building the network or reading weights."""
+    return _read_config(resolve_checkpoint(path_or_repo_id, revision))
+
+
 def load_encoder(
     path_or_repo_id: str | Path, revision: str | None = None, device: str | torch.device = "cpu"
 ) -> tuple[PixelEncoder, CurlConfig]:
@@ -85,10 +97,7 @@ def load_encoder(
     from safetensors.torch import load_file
 
     folder = resolve_checkpoint(path_or_repo_id, revision)
-    data = json.loads((folder / CONFIG_NAME).read_text())
-    if data.get("type") != "curl":
-        raise ValueError(f"{folder / CONFIG_NAME} is not a CURL encoder config (type={data.get('type')!r})")
-    config = CurlConfig.from_dict(data)
+    config = _read_config(folder)
     encoder = PixelEncoder(config)
     state = load_file(str(folder / WEIGHTS_NAME), device=str(device))
     expected = {k: tuple(v.shape) for k, v in encoder.state_dict().items()}

@@ -175,9 +175,9 @@ class Trainer:
         """The views the policy's encoder was pretrained on (e.g. no goal view for the no-GSI ablation)."""
         if pcfg.encoder_config is not None:
             return list(pcfg.encoder_config["cameras"])
-        from lerobot_o2o.encoders.features import FrozenEncoder
+        from lerobot_o2o.encoders.checkpoint import load_encoder_config
 
-        return FrozenEncoder.from_pretrained(pcfg.encoder_path).cameras
+        return list(load_encoder_config(pcfg.encoder_path).cameras)  # the weights load once, in the policy
 
     def _make_env(self):
         """The task env with Fetch's 50-step time limit: built directly, the env never truncates by itself
@@ -270,19 +270,19 @@ class Trainer:
 
         cfg, pcfg = self.cfg, self.policy.config
         obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
-        current = self._insert_frame(obs)
+        current, batch = self._insert_frame(obs)
         start, updates_time = time.perf_counter(), 0.0
         with tqdm(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
             while self.env_steps < cfg.online_steps:
                 t = pcfg.offline_steps + self.env_steps + 1  # the schedule's clock
-                action = self.featurizer.explore(self.featurizer.lerobot_batch(obs), t, self.rng)[0]
+                action = self.featurizer.explore(batch, t, self.rng)[0]
                 obs, reward, terminated, truncated, _ = self.env.step(action)
-                nxt = self._insert_frame(obs)
+                nxt, batch = self._insert_frame(obs)
                 self.buffer.add_transition(current, action, reward, nxt, terminated)
                 current = nxt
                 if terminated or truncated:
                     obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
-                    current = self._insert_frame(obs)
+                    current, batch = self._insert_frame(obs)
                 tic = time.perf_counter()
                 for _ in range(cfg.updates_per_step):
                     self.update(t)
@@ -300,9 +300,11 @@ class Trainer:
             "updates_per_s": cfg.online_steps * cfg.updates_per_step / max(updates_time, 1e-9),
         }
 
-    def _insert_frame(self, obs) -> int:
-        features, states = self.featurizer.frames(self.featurizer.lerobot_batch(obs))
-        return self.buffer.add_frame(features[0], states[0])
+    def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
+        """Store an env observation as a frame; returns its id and its LeRobot batch (the policy acts on it)."""
+        batch = self.featurizer.lerobot_batch(obs)
+        features, states = self.featurizer.frames(batch)
+        return self.buffer.add_frame(features[0], states[0]), batch
 
     def evaluate(self) -> dict[str, Any]:
         cfg = self.cfg

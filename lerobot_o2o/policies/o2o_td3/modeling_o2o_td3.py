@@ -41,9 +41,10 @@ class O2OTD3Policy(FeaturePolicy):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         # Critic updates so far (saved with the policy: policy_delay counts across a resume).
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
-        self._actor_updated = (
-            True  # set by td3_loss: whether this update trained the actor (update() reads it)
-        )
+        # Set by td3_loss, read by update(): whether this update trained the actor (soft-update the targets),
+        # and whether it was a BC-only offline update (copy the actor into its target).
+        self._actor_updated = True
+        self._copy_actor_target = False
         self.schedule = config.schedule
 
     # -- acting ------------------------------------------------------------------------------------
@@ -159,7 +160,7 @@ class O2OTD3Policy(FeaturePolicy):
 
     def update(self) -> None:
         """After each optimizer step: count it, and soft-update the targets when the actor was updated."""
-        if getattr(self, "_copy_actor_target", False):
+        if self._copy_actor_target:
             self.actor_target.load_state_dict(self.actor.state_dict())
             self._copy_actor_target = False
         elif self._actor_updated:
