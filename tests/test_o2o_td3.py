@@ -272,6 +272,88 @@ def test_bc_term_uses_only_demo_transitions_when_asked():
     assert first["bc_mse"] == pytest.approx(second["bc_mse"])
 
 
+def test_anchor_targets_the_end_of_offline_actor_at_online_states_and_stays_frozen(tmp_path):
+    policy = state_policy(anchor_offline_actor=True, policy_delay=1)
+    b = feature_batch()
+    is_demo = torch.zeros(32, dtype=torch.bool)
+    is_demo[:8] = True
+    # offline: the anchor plays no part (BC on the demos' actions as without it)
+    _, offline = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo, offline=True)
+    assert not policy.anchor_set
+    with torch.no_grad():
+        pi_end_of_offline = policy.actor(b["obs"]).clone()
+    demo_bc = ((pi_end_of_offline[:8] - b["action"][:8]) ** 2).mean()
+    assert offline["bc_mse"] == pytest.approx(demo_bc.item(), rel=1e-5)
+    # the first online update freezes the current actor as the anchor ...
+    loss, online = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo)
+    assert policy.anchor_set
+    expected = ((pi_end_of_offline[:8] - b["action"][:8]) ** 2).mean(-1).sum() / 32  # online rows: 0
+    assert online["bc_mse"] == pytest.approx(expected.item(), rel=1e-5)
+    # ... online actions in the batch do not matter (their target is the anchor), demo actions do
+    scrambled = {**b, "action": torch.cat([b["action"][:8], -b["action"][8:]])}
+    _, same = policy.td3_loss(**scrambled, bc_weight=1.0, is_demo=is_demo)
+    assert same["bc_mse"] == pytest.approx(online["bc_mse"], rel=1e-5)
+    # training moves the actor, not the anchor; the anchor survives save / load
+    opt = policy.make_optimizer()
+    for _ in range(20):
+        loss, _ = policy.td3_loss(**b, bc_weight=0.5, is_demo=is_demo)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        policy.update()
+    with torch.no_grad():
+        assert torch.allclose(policy.actor_offline(b["obs"]), pi_end_of_offline)
+        assert not torch.allclose(policy.actor(b["obs"]), pi_end_of_offline)
+    policy.save_pretrained(tmp_path / "p")
+    loaded = O2OTD3Policy.from_pretrained(tmp_path / "p")
+    assert loaded.anchor_set
+    with torch.no_grad():
+        assert torch.allclose(loaded.actor_offline(b["obs"]), pi_end_of_offline)
+
+
+def test_exploration_is_exactly_the_policy_offline_and_random_actions_follow_the_schedule():
+    policy = state_policy(random_action_prob=0.5, offline_steps=100, transition_steps=100)
+    features = torch.randn(4000, 16)
+    greedy = policy.act(features).numpy()
+    rng = np.random.default_rng(0)
+    assert np.array_equal(policy.explore(features, 100, rng), greedy)  # g(t) = 0: no noise, no random action
+    # a uniform action lands > 0.6 from pi(s) in some dimension with this probability (the Gaussian noise,
+    # std <= 0.1, never does)
+    near = (np.minimum(greedy + 0.6, 1.0) - np.maximum(greedy - 0.6, -1.0)) / 2.0
+    p_far = (1.0 - near.prod(-1)).mean()
+    for t, scale in ((150, 0.5), (200, 1.0)):
+        far = np.abs(policy.explore(features, t, rng) - greedy).max(-1) > 0.6
+        assert far.mean() == pytest.approx(scale * 0.5 * p_far, abs=0.03)
+
+
+def test_conservative_gap_is_logsumexp_over_candidates_minus_q_on_the_data_and_pushes_unseen_q_down():
+    b = feature_batch()
+    policy = state_policy(conservative_weight=1.0, conservative_actions=0)  # the candidates: pi(s) alone
+    with torch.no_grad():
+        q_pi = policy.critic(b["obs"], policy.actor(b["obs"]))
+        q_data = policy.critic(b["obs"], b["action"])
+        gap = policy.conservative_gap(b["obs"], b["action"], None)
+    expected = sum((qp - qd).mean() for qp, qd in zip(q_pi, q_data, strict=True))
+    assert gap.item() == pytest.approx(expected.item(), rel=1e-5)
+
+    def unseen_minus_data(weight: float) -> float:
+        policy = state_policy(conservative_weight=weight)
+        opt = policy.make_optimizer()
+        for _ in range(100):
+            loss, _ = policy.td3_loss(**b, bc_weight=1.0)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            policy.update()
+        with torch.no_grad():
+            uniform = torch.rand(32, 4, generator=torch.Generator().manual_seed(1)) * 2 - 1
+            return (
+                (policy.critic(b["obs"], uniform)[0] - policy.critic(b["obs"], b["action"])[0]).mean().item()
+            )
+
+    assert unseen_minus_data(1.0) < unseen_minus_data(0.0) - 0.1
+
+
 @pytest.mark.slow
 def test_pixel_mode_trains_on_frozen_encoder_features_and_reloads_without_the_encoder(tmp_path):
     from lerobot_o2o.encoders.checkpoint import save_encoder

@@ -37,11 +37,18 @@ class O2OTD3Config(FeaturePolicyConfig):
     noise_clip: float = 0.5  # ... clipped to this
     policy_delay: int = 2  # actor and targets updated every this many critic updates
     exploration_noise: float = 0.1  # std of the Gaussian exploration noise, scaled by exploration_scale(t)
+    # Deviation (HER's DDPG on these Fetch tasks, Plappert et al. 2018, random_eps=0.3): with probability
+    # exploration_scale(t) * random_action_prob the behaviour action is uniform in [-1, 1] instead. The
+    # Gaussian noise alone never takes a good Reach policy out of the 5-cm success ball, so the critic
+    # never learns that leaving it costs, and its action-gradient there is extrapolation. 0 = the paper.
+    random_action_prob: float = 0.3
     lr: float = 3e-4  # Adam, actor and critics
     grad_clip_norm: float = 10.0  # global gradient-norm clip (LeRobot's Adam preset default)
 
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
-    alpha: float = 2.5  # TD3+BC: lambda = alpha / mean|Q|
+    # TD3+BC: lambda = alpha / mean|Q|. Deviation: 1.5, not TD3+BC's 2.5. On Reach (state, with the anchor and
+    # random actions) alpha 2.5 lost 15-20 points during the hand-over on 2 of 3 seeds, 1.5 at most 5 (README).
+    alpha: float = 1.5
     # Deviation (measured: benchmarks/offline_phase.py, README): a floor on mean|Q| in lambda. With 10
     # sparse-reward demos the critic's |Q| stays ~0.3-2 for thousands of updates, lambda = 2.5 / mean|Q|
     # becomes large and the actor follows the critic's extrapolation off the data: the paper's TD3+BC ended
@@ -55,10 +62,24 @@ class O2OTD3Config(FeaturePolicyConfig):
     # (the paper's E_B), once online data outnumbers the 490 demo transitions the BC term mostly pulls the
     # actor towards its own past actions, and the hand-over lost the offline skill (README).
     bc_on_demos_only: bool = True
+    # Deviation (measured: benchmarks/handover_probe.py): online, the BC term also covers the batch's online
+    # transitions, with the *end-of-offline actor's* action (kept frozen) as the target; demo transitions
+    # keep the demo action. With BC on the demos alone, 250 online updates moved the actor by ~2.5 (of a
+    # max 4) at the new goals' states while it stayed within 0.15 at the demos' states: the critic's
+    # action-gradient off the demos rules there, and final success fell 95% -> 5%. The anchor fades with
+    # bc_weight(t) like the BC term itself. False = the paper's BC target (with bc_on_demos_only: demos only).
+    anchor_offline_actor: bool = True
     # Deviation (HER's DDPG on these Fetch tasks, Plappert et al. 2018): penalty on the actor's squared
     # action. A ReLU critic is piecewise linear in the action, so off the data its maximum sits at a corner
     # of the action box; the penalty keeps the actor from running there. 0 = the paper.
     action_l2: float = 0.0
+    # Experimental deviation (CQL's regulariser, Kumar et al. 2020; Cal-QL applies it offline-to-online): adds
+    # weight * mean_s[logsumexp_a' Q(s, a') - Q(s, a_data)] to each critic's loss, a' = conservative_actions
+    # uniform actions and pi(s). Sparse {-1, 0} rewards make a critic trained on mostly successful data output
+    # ~0 -- the best possible value -- wherever it has no data, so the actor heads there once BC fades.
+    # 0 = the paper.
+    conservative_weight: float = 0.0
+    conservative_actions: int = 4
     reward_range: tuple[float, float] = (-1.0, 0.0)  # the env's sparse reward (0 at the goal, -1 otherwise)
     # What the offline phase optimises: "td3_bc" (the paper), "td3" (no BC term at any time: the TD3 -> TD3
     # baseline) or "bc" (the actor clones the demos, the critics stay untrained until the online phase:

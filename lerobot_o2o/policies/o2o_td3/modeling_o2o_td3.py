@@ -39,6 +39,12 @@ class O2OTD3Policy(FeaturePolicy):
         self.critic = TwinCritic(self.obs_dim, self.action_dim, config.hidden_dims, config.critic_layer_norm)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        # The end-of-offline actor, frozen: the BC target at online states (anchor_offline_actor). Part of
+        # the state dict, so a resumed run keeps the anchor it started the online phase with.
+        self.actor_offline = None
+        if config.anchor_offline_actor:
+            self.actor_offline = copy.deepcopy(self.actor).requires_grad_(False)
+            self.register_buffer("anchor_set", torch.zeros((), dtype=torch.bool))
         # Critic updates so far (saved with the policy: policy_delay counts across a resume).
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
         # Set by td3_loss, read by update(): whether this update trained the actor (soft-update the targets),
@@ -55,11 +61,18 @@ class O2OTD3Policy(FeaturePolicy):
 
     @torch.no_grad()
     def explore(self, features: Tensor, t: int, rng: np.random.Generator) -> np.ndarray:
-        """The behaviour policy online: pi(s) + exploration_scale(t) * N(0, exploration_noise), clipped."""
+        """The behaviour policy online: pi(s) + exploration_scale(t) * N(0, exploration_noise), clipped (or,
+        with probability exploration_scale(t) * random_action_prob, a uniform random action)."""
         action = self.act(features).cpu().numpy()
         noise = rng.normal(0.0, self.config.exploration_noise, size=action.shape)
         scale = self.schedule.exploration_scale(t)  # <- the O2O change, second place: g(t)
-        return np.clip(action + scale * noise, -1.0, 1.0).astype(np.float32)
+        action = np.clip(action + scale * noise, -1.0, 1.0)
+        if (
+            self.config.random_action_prob
+        ):  # (drawn only when enabled: the paper's runs keep their RNG stream)
+            uniform = rng.random(len(action)) < scale * self.config.random_action_prob
+            action[uniform] = rng.uniform(-1.0, 1.0, size=(int(uniform.sum()), action.shape[-1]))
+        return action.astype(np.float32)
 
     # -- learning ----------------------------------------------------------------------------------
     def make_optimizer(self) -> torch.optim.Optimizer:
@@ -128,6 +141,10 @@ class O2OTD3Policy(FeaturePolicy):
             )
         critic_loss, q1 = self.critic_loss(obs, action, y, valid)
         info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "bc_weight": bc_weight}
+        if cfg.conservative_weight:
+            gap = self.conservative_gap(obs, action, valid)
+            critic_loss = critic_loss + cfg.conservative_weight * gap
+            info["conservative_gap"] = gap.item()
         loss = critic_loss
 
         self._actor_updated = update_actor and int(self.num_updates) % cfg.policy_delay == 0
@@ -138,7 +155,15 @@ class O2OTD3Policy(FeaturePolicy):
             q_pi = functional_call(self.critic, frozen, (obs, pi))[0]
             lam = cfg.alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
             sq = ((pi - action) ** 2).mean(dim=-1)
-            if cfg.bc_on_demos_only and is_demo is not None:
+            if self.actor_offline is not None and not offline and is_demo is not None:
+                if not self.anchor_set:  # the first online update: freeze the end-of-offline actor
+                    self.actor_offline.load_state_dict(self.actor.state_dict())
+                    self.anchor_set.fill_(True)
+                with torch.no_grad():
+                    anchor = self.actor_offline(obs)
+                sq = torch.where(is_demo, sq, ((pi - anchor) ** 2).mean(dim=-1))
+                bc = sq.mean()
+            elif cfg.bc_on_demos_only and is_demo is not None:
                 bc = (sq * is_demo.float()).sum() / is_demo.float().sum().clamp(min=1.0)
             else:
                 bc = sq.mean()
@@ -148,6 +173,22 @@ class O2OTD3Policy(FeaturePolicy):
             loss = loss + actor_loss
             info |= {"actor_loss": actor_loss.item(), "bc_mse": bc.item(), "lambda": lam}
         return loss, info
+
+    def conservative_gap(self, obs: Tensor, action: Tensor, valid: Tensor | None) -> Tensor:
+        """CQL(H)'s gap, both critics: logsumexp of Q over uniform actions and pi(s), minus Q(s, a_data)."""
+        n, (b, d) = self.config.conservative_actions, obs.shape
+        with torch.no_grad():
+            candidates = torch.cat(
+                [torch.rand(b, n, self.action_dim, device=obs.device) * 2 - 1, self.actor(obs)[:, None]],
+                dim=1,
+            )
+        q1, q2 = self.critic(
+            obs[:, None].expand(b, n + 1, d).reshape(-1, d), candidates.reshape(b * (n + 1), -1)
+        )
+        q1_data, q2_data = self.critic(obs, action)
+        gap = (q1.view(b, -1).logsumexp(1) - q1_data) + (q2.view(b, -1).logsumexp(1) - q2_data)
+        valid = torch.ones_like(gap) if valid is None else valid.float()
+        return (gap * valid).sum() / valid.sum().clamp(min=1.0)
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """``lerobot-train``'s offline step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
