@@ -29,6 +29,15 @@ def test_success_carried_over_from_the_offline_phase_is_not_zero_steps_to_90():
     assert m.steps_to_90 == 3000 and m.offline_end_success == 0.95 and m.lowest_after_offline == 0.2
 
 
+def test_lowest_in_transition_counts_only_evaluations_logged_in_the_transition():
+    log = rows([0.95, 0.8, 0.9, 0.3, 1.0])
+    for r, phase in zip(log, ["offline", "transition", "transition", "online", "online"], strict=True):
+        r["phase"] = phase
+    m = cell_metrics(log)
+    assert m.lowest_in_transition == 0.8 and m.lowest_after_offline == 0.3
+    assert cell_metrics(rows([0.95, 0.2])).lowest_in_transition is None  # no phase logged: no transition
+
+
 def test_never_reaching_90_and_a_flat_curve():
     m = cell_metrics(rows([0.0, 0.1, 0.0, 0.05]))
     assert m.steps_to_90 is None

@@ -9,7 +9,9 @@ of deterministic evaluation episodes (fixed reset seeds) that end in success at 
 - final success: the mean of the last 3 evaluations.
 - steps to convergence: the first evaluated step from which every later evaluation stays within 5 points of
   the final success (None: the last evaluations themselves differ from it by more).
-- the hand-over: success at the end of the offline phase (step 0) and the lowest success after it.
+- the hand-over: success at the end of the offline phase (step 0), the lowest success during the transition
+  (evaluations after step 0 whose logged phase is "transition", i.e. 0 < f(t) < 1; the eval at the window's
+  end, f = 0, is the first "online" one) and the lowest after step 0 overall.
 Over seeds: the median and the range (min-max); a seed that never got there counts as infinitely late.
 """
 
@@ -35,6 +37,7 @@ class CellMetrics:
     online_steps: int  # the last evaluated env step (the budget the cell reached)
     offline_end_success: float | None  # the evaluation at env step 0, when there is one
     lowest_after_offline: float | None  # the lowest success of the evaluations after step 0 (the hand-over)
+    lowest_in_transition: float | None = None  # ... of those logged in the "transition" phase (None: none)
 
 
 def read_eval_log(path: Path) -> list[dict[str, Any]]:
@@ -56,7 +59,16 @@ def cell_metrics(rows: list[dict[str, Any]]) -> CellMetrics:
         converged = steps[i]
     offline_end = next((v for s, v in zip(steps, success, strict=True) if s == 0), None)
     later = [v for s, v in zip(steps, success, strict=True) if s > 0]
-    return CellMetrics(to_90, converged, final, steps[-1], offline_end, min(later) if later else None)
+    during = [float(r["success"]) for r in rows if r["env_step"] > 0 and r.get("phase") == "transition"]
+    return CellMetrics(
+        to_90,
+        converged,
+        final,
+        steps[-1],
+        offline_end,
+        min(later) if later else None,
+        min(during) if during else None,
+    )
 
 
 @dataclass(frozen=True)

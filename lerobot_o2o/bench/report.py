@@ -43,10 +43,11 @@ METHOD_ORDER = (
     "o2o_nonexpert_no_gsi",
     "o2o_nonexpert",
     "o2o_no_gsi",
-    "o2o",
+    "o2o_paper",
     "o2o_warmup",
+    "o2o",
 )
-ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o", "o2o_warmup")
+ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o_paper", "o2o_warmup", "o2o")
 GSI_FIGURE = ("o2o", "o2o_no_gsi", "o2o_nonexpert", "o2o_nonexpert_no_gsi")
 
 
@@ -165,19 +166,23 @@ def handover_lines(cells: list[Cell]) -> list[str]:
             continue
         start = summarize([x.offline_end_success for x in m]).percent()
         low = summarize([x.lowest_after_offline for x in m if x.lowest_after_offline is not None]).percent()
+        during = [x.lowest_in_transition for x in m if x.lowest_in_transition is not None]
+        trans = summarize(during).percent() if during else "–"
         final = summarize([x.final_success for x in m]).percent()
         rows.append(
-            f"| {TASK_TITLES[cell.task]} | {method_label(cell.method, cell.obs)} | {cell.obs} | {start} | {low} | {final} |"
+            f"| {TASK_TITLES[cell.task]} | {method_label(cell.method, cell.obs)} | {cell.obs} | {start} | {trans} "
+            f"| {low} | {final} |"
         )
     if not rows:
         return []
     return [
         "",
         "The offline → online hand-over (success %, median [min–max] over seeds): at the end of the offline "
-        "phase (online step 0), the lowest evaluation after it, and final.",
+        "phase (online step 0), the lowest evaluation during the transition (0 < f(t) < 1; – when the method "
+        "has none), the lowest after step 0 overall, and final.",
         "",
-        "| task | method | obs | end of offline | lowest after | final |",
-        "|---|---|---|---|---|---|",
+        "| task | method | obs | end of offline | lowest in transition | lowest after | final |",
+        "|---|---|---|---|---|---|---|",
         *rows,
     ]
 
