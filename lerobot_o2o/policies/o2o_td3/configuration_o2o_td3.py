@@ -47,7 +47,8 @@ class O2OTD3Config(FeaturePolicyConfig):
 
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
     # TD3+BC: lambda = alpha / mean|Q|. Deviation: 1.5, not TD3+BC's 2.5. On Reach (state, with the anchor and
-    # random actions) alpha 2.5 lost 15-20 points during the hand-over on 2 of 3 seeds, 1.5 at most 5 (README).
+    # random actions, evaluated every 500 steps) alpha 2.5 lost 10-20 points inside the transition on all 3
+    # seeds, 1.5 lost 5, 5 and 25, 1.0 lost 5 and 5 but dipped deepest at f = 0 (README, handover_sweep/).
     alpha: float = 1.5
     # Deviation (measured: benchmarks/offline_phase.py, README): a floor on mean|Q| in lambda. With 10
     # sparse-reward demos the critic's |Q| stays ~0.3-2 for thousands of updates, lambda = 2.5 / mean|Q|

@@ -67,9 +67,8 @@ class O2OTD3Policy(FeaturePolicy):
         noise = rng.normal(0.0, self.config.exploration_noise, size=action.shape)
         scale = self.schedule.exploration_scale(t)  # <- the O2O change, second place: g(t)
         action = np.clip(action + scale * noise, -1.0, 1.0)
-        if (
-            self.config.random_action_prob
-        ):  # (drawn only when enabled: the paper's runs keep their RNG stream)
+        # Drawn only when enabled, so runs with the paper's exploration keep their RNG stream.
+        if self.config.random_action_prob:
             uniform = rng.random(len(action)) < scale * self.config.random_action_prob
             action[uniform] = rng.uniform(-1.0, 1.0, size=(int(uniform.sum()), action.shape[-1]))
         return action.astype(np.float32)
