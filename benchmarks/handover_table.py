@@ -21,14 +21,15 @@ START, END = "<!-- sweep-table:start -->", "<!-- sweep-table:end -->"
 
 
 def row(run: Path) -> tuple[tuple, str]:
+    from lerobot_o2o.bench.metrics import cell_metrics, read_eval_log
+
     cfg = json.loads((run / "train_config.json").read_text())
     p = cfg["policy"]
-    evals = [json.loads(line) for line in (run / "eval.jsonl").read_text().splitlines() if line.strip()]
+    evals = read_eval_log(run / "eval.jsonl")
+    m = cell_metrics(evals)  # end of offline, lowest in the transition, final: the benchmark's definitions
     s = {int(r["env_step"]): 100 * r["success"] for r in evals}
     trans = p["transition_steps"]
-    during = [v for k, v in s.items() if 0 < k < trans]
     after = [v for k, v in s.items() if k >= trans]
-    final = sum(list(s.values())[-3:]) / 3
     back = next((k for k, v in sorted(s.items()) if k > trans and v >= 90), None)
     key = (
         p["alpha"],
@@ -46,17 +47,18 @@ def row(run: Path) -> tuple[tuple, str]:
         f"{p.get('conservative_weight', 0.0):g}",
         f"{p['exploration_noise']:g}",
         str(cfg["seed"]),
-        f"{s[0]:.0f}",
-        f"{min(during):.0f}",
+        f"{100 * m.offline_end_success:.0f}",
+        f"{100 * m.lowest_in_transition:.0f}",
         f"{s[trans]:.0f}" if trans in s else "–",
         f"{min(after):.0f}" if after else "–",
         f"{back / 1000:g}k" if back else ("never" if after else "–"),
-        f"{final:.0f}" if after else f"stopped at {max(s) / 1000:g}k",
+        f"{100 * m.final_success:.0f}" if after else f"stopped at {m.online_steps / 1000:g}k",
     ]
     return key, "| " + " | ".join(cells) + " |"
 
 
 def main() -> None:
+    sys.path.insert(0, str(ROOT))
     runs = sorted(d for d in SWEEP.iterdir() if (d / "eval.jsonl").exists())
     lines = [
         "| run | α | anchor | random actions | CQL weight | noise σ | seed | end of offline | lowest in "
