@@ -6,7 +6,8 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   bc            pure behaviour cloning (alpha = 0: the actor loss is the BC term alone) — the reference
   td3bc_paper   TD3+BC as in the paper: alpha 2.5, lambda = alpha / mean|Q|, no floor
   td3bc_floorN  the same with mean|Q| floored at N in lambda (the deviation this project ships)
-Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped).
+Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
+are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``.
 """
 
 from __future__ import annotations
@@ -58,10 +59,12 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
     args = parser.parse_args()
     path = Path(f"benchmarks/results/offline_phase_{args.task}_{args.obs}.json")
+    # pixel cells are keyed by their encoder too: the same variant on two encoders is two cells
+    prefix = f"{Path(args.encoder).name}/" if args.obs == "pixels" and args.encoder else ""
     results = json.loads(path.read_text()) if path.exists() else {}
     for variant in args.variants:
         for seed in args.seeds:
-            key = f"{variant}/seed{seed}"
+            key = f"{prefix}{variant}/seed{seed}"
             if key in results:
                 continue
             results[key] = run_cell(args.task, args.obs, variant, seed, args.offline_steps, args.encoder)
@@ -70,9 +73,11 @@ def main() -> None:
     print(f"\n| variant | success at the end of the offline phase ({args.task}, {args.obs}) |\n|---|---|")
     for variant in args.variants:
         vals = [
-            results[f"{variant}/seed{s}"]["success"] for s in args.seeds if f"{variant}/seed{s}" in results
+            results[f"{prefix}{variant}/seed{s}"]["success"]
+            for s in args.seeds
+            if f"{prefix}{variant}/seed{s}" in results
         ]
-        print(f"| {variant} | {', '.join(f'{v:.0%}' for v in vals)} |")
+        print(f"| {prefix}{variant} | {', '.join(f'{v:.0%}' for v in vals)} |")
 
 
 if __name__ == "__main__":

@@ -92,6 +92,24 @@ def test_aggregate_writes_the_table_with_paper_numbers_and_renders_every_figure(
     assert cells["reach/o2o"]["seed0"]["steps_to_90"] == 1000
 
 
+def test_experiment_cells_get_their_own_table_and_figure_not_the_papers(tmp_path):
+    write_cell(tmp_path, "reach", "o2o", 0, [0.1, 0.2, 0.3, 0.3, 0.3], transition=2000)
+    write_cell(tmp_path, "reach", "o2o_shift2", 0, [0.0, 0.1, 0.5, 0.6, 0.7], transition=2000)
+    written = aggregate(tmp_path)
+    table = (tmp_path / "table.md").read_text()
+    paper_part, experiments = table.split("Experiments of this project")
+    assert "CURL crops within 2 px" not in paper_part and "o2o_shift2" not in paper_part
+    rows = [line for line in experiments.splitlines() if line.startswith("| Reach |")]
+    assert rows[0].startswith("| Reach | `o2o` | pixels | 1 | 10 | 30 | 4k | the default (reference) |")
+    # final = mean of the last 3 evaluations: (0.5 + 0.6 + 0.7) / 3
+    assert rows[1].startswith("| Reach | `o2o_shift2` | pixels | 1 | 0 | 60 | 4k | O2O with GSI; the encoder")
+    assert sorted(p.name for p in written["figures"]) == [
+        "ablation_reach.png",
+        "curves_reach.png",
+        "experiments_reach.png",
+    ]
+
+
 def test_table_without_cells_is_an_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no benchmark cells"):
         aggregate(tmp_path)

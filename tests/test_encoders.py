@@ -15,6 +15,7 @@ from lerobot_o2o.encoders import CurlConfig, CurlModel, FrozenEncoder
 from lerobot_o2o.encoders.augment import center_crop, random_crop
 from lerobot_o2o.encoders.checkpoint import push_encoder
 from lerobot_o2o.encoders.dataset import load_frames
+from lerobot_o2o.encoders.model import CameraEncoder
 from lerobot_o2o.encoders.pretrain import pretrain, write_output
 from lerobot_o2o.scripts import pretrain as pretrain_cli
 
@@ -116,6 +117,26 @@ def test_crop_larger_than_the_image_is_refused():
     with pytest.raises(ValueError, match="cannot crop 84x84 out of 80x80") as error:
         random_crop(torch.zeros(1, 3, 80, 80, dtype=torch.uint8), CROP)
     _one_line(error)
+
+
+def test_max_shift_keeps_random_crops_near_the_centre_and_reaches_both_ends():
+    # each pixel holds its own row * 100 + column, so a crop's first pixel tells where its window starts
+    images = torch.arange(100 * 100).reshape(1, 1, 100, 100).repeat(400, 1, 1, 1)
+    crops = random_crop(images, CROP, torch.Generator().manual_seed(0), max_shift=2)
+    top, left = crops[:, 0, 0, 0] // 100, crops[:, 0, 0, 0] % 100
+    assert set(top.tolist()) == set(left.tolist()) == {6, 7, 8, 9, 10}  # centre 8 +- 2, all reached
+    assert torch.equal(random_crop(images, CROP, max_shift=0), center_crop(images, CROP))
+    with pytest.raises(ValueError, match="max_shift=-1 must be >= 0"):
+        CurlConfig(max_shift=-1)
+
+
+def test_encoder_random_crops_follow_its_configured_max_shift():
+    images = {
+        c: torch.randint(0, 256, (8, 3, 100, 100), dtype=torch.uint8) for c in ("global", "wrist", "goal")
+    }
+    encoder = CameraEncoder(CurlConfig(max_shift=0))
+    generator = torch.Generator().manual_seed(0)
+    assert torch.equal(encoder(images, random_crop=True, generator=generator), encoder(images))
 
 
 # -- the CURL model ------------------------------------------------------------------------------------

@@ -5,6 +5,9 @@ Reads ``<results>/<task>/<cell>/seed<k>/eval.jsonl`` (+ ``train_config.json``) a
 numbers beside), ``curves_<task>.png`` (mean and min-max over seeds, every cell of the task),
 ``ablation_reach.png`` (TD3, BC->TD3, TD3+BC->TD3, O2O with the transition window) and
 ``gsi_pick_and_place.png`` (GSI x expert/non-expert encoder), and ``cells.json`` (every cell's metrics).
+Methods whose config says ``"experiment": true`` (probes of this project, not the paper's methods) stay out of
+the paper's table and figures: they get their own table beside the O2O cells they vary, and
+``experiments_<task>.png``.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lerobot_o2o.bench.cells import cell_name, load_method
 from lerobot_o2o.bench.metrics import CellMetrics, cell_metrics, read_eval_log, summarize
 
 TASKS = ("reach", "pick_and_place", "push")
@@ -87,13 +91,18 @@ def load_cells(results: Path) -> list[Cell]:
 
 
 def method_label(method: str, obs: str = "pixels") -> str:
-    from lerobot_o2o.bench.cells import load_method
-
     try:
         label = load_method(method)["label"]
     except ValueError:
         return method
     return label.replace(" with GSI", "") if obs == "state" else label  # no cameras in the state mode
+
+
+def is_experiment(method: str) -> bool:
+    try:
+        return bool(load_method(method).get("experiment", False))
+    except ValueError:
+        return False
 
 
 def _sort_key(cell: Cell) -> tuple[int, int, str]:
@@ -187,6 +196,40 @@ def handover_lines(cells: list[Cell]) -> list[str]:
     ]
 
 
+def experiment_lines(cells: list[Cell]) -> list[str]:
+    """The experiment cells, each task and observation mode beside its default O2O cell (the reference)."""
+    experiments = [c for c in cells if is_experiment(c.method)]
+    if not experiments:
+        return []
+    groups = sorted({(c.task, c.obs) for c in experiments}, key=lambda g: (TASKS.index(g[0]), g[1]))
+    rows = []
+    for task, obs in groups:
+        reference = [c for c in cells if c.task == task and c.obs == obs and c.cell == cell_name("o2o", obs)]
+        group = reference + sorted(
+            (c for c in experiments if c.task == task and c.obs == obs), key=lambda c: c.cell
+        )
+        for cell in group:
+            m = list(cell.metrics().values())
+            start = [x.offline_end_success for x in m if x.offline_end_success is not None]
+            about = "the default (reference)" if cell in reference else load_method(cell.method)["about"]
+            rows.append(
+                f"| {TASK_TITLES[task]} | `{cell.method}` | {obs} | {len(m)} | "
+                f"{summarize(start).percent() if start else '–'} | "
+                f"{summarize([x.final_success for x in m]).percent()} | "
+                f"{min(x.online_steps for x in m) / 1000:g}k | {about} |"
+            )
+    return [
+        "",
+        'Experiments of this project (not the paper\'s methods; `"experiment": true` in '
+        "`configs/methods/`), beside the default O2O cell: success % at the end of the offline phase and "
+        "final, median [min–max] over seeds.",
+        "",
+        "| task | method | obs | seeds | end of offline | final | budget | what changes |",
+        "|---|---|---|---|---|---|---|---|",
+        *rows,
+    ]
+
+
 def _curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]]:
     by_step: dict[int, list[float]] = defaultdict(list)
     for rows in cell.seeds.values():
@@ -215,6 +258,9 @@ def _transition_steps(cell: Cell) -> int:
 
 
 def write_figures(cells: list[Cell], out: Path) -> list[Path]:
+    experiment_cells = [c for c in cells if is_experiment(c.method)]
+    reference_cells = cells
+    cells = [c for c in cells if not is_experiment(c.method)]
     import matplotlib
 
     matplotlib.use("Agg")
@@ -248,6 +294,19 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
         fig.tight_layout()
         written.append(_save(fig, out / "ablation_reach.png"))
 
+    for task in TASKS:
+        group = [c for c in experiment_cells if c.task == task]
+        if not group:
+            continue
+        modes = sorted({c.obs for c in group}, reverse=True)
+        fig, axes = plt.subplots(1, len(modes), figsize=(6.5 * len(modes), 4), squeeze=False)
+        for ax, mode in zip(axes[0], modes, strict=True):
+            ref = [c for c in reference_cells if c.task == task and c.cell == cell_name("o2o", mode)]
+            _plot_cells(ax, ref + sorted((c for c in group if c.obs == mode), key=lambda c: c.cell))
+            ax.set_title(f"{TASK_TITLES[task]} ({mode}): experiments vs the default O2O", fontsize=9)
+        fig.tight_layout()
+        written.append(_save(fig, out / f"experiments_{task}.png"))
+
     gsi = [c for c in cells if c.task == "pick_and_place" and c.obs == "pixels" and c.method in GSI_FIGURE]
     if gsi:
         fig, ax = plt.subplots(figsize=(6.5, 4))
@@ -276,7 +335,8 @@ def aggregate(results: Path) -> dict[str, Any]:
         raise FileNotFoundError(
             f"no benchmark cells under {results} (expected <task>/<cell>/seed<k>/eval.jsonl)"
         )
-    table = table_markdown(cells)
+    paper_cells = [c for c in cells if not is_experiment(c.method)]
+    table = table_markdown(paper_cells) + "\n".join(experiment_lines(cells)) + "\n"
     (results / "table.md").write_text(table)
     figures = write_figures(cells, results)
     summary = {f"{c.task}/{c.cell}": {f"seed{s}": asdict(m) for s, m in c.metrics().items()} for c in cells}

@@ -21,22 +21,40 @@ def _check(images: torch.Tensor, size: int) -> tuple[int, int]:
     return height, width
 
 
-def random_crop(images: torch.Tensor, size: int, generator: torch.Generator | None = None) -> torch.Tensor:
+def random_crop(
+    images: torch.Tensor,
+    size: int,
+    generator: torch.Generator | None = None,
+    max_shift: int | None = None,
+) -> torch.Tensor:
     """An independent uniformly random ``size`` x ``size`` window of each image; returns a new tensor.
 
     The same window is taken from all channels of one image, so stacked views stay aligned with each other
-    (as in CURL/FERM, whose crop is applied to the stacked frame).
+    (as in CURL/FERM, whose crop is applied to the stacked frame). ``max_shift`` limits the window to at most
+    that many pixels from the centred one along each axis (``None``: anywhere, CURL's crop).
     """
     height, width = _check(images, size)
     lead = images.shape[:-3]
     flat = images.reshape(-1, *images.shape[-3:])
     n = flat.shape[0]
-    top = torch.randint(0, height - size + 1, (n,), generator=generator, device=images.device)
-    left = torch.randint(0, width - size + 1, (n,), generator=generator, device=images.device)
+    top_lo, top_hi = _window_range(height, size, max_shift)
+    left_lo, left_hi = _window_range(width, size, max_shift)
+    top = torch.randint(top_lo, top_hi, (n,), generator=generator, device=images.device)
+    left = torch.randint(left_lo, left_hi, (n,), generator=generator, device=images.device)
     # (N, C, H-size+1, W-size+1, size, size): a view of every window, nothing copied yet.
     windows = flat.unfold(2, size, 1).unfold(3, size, 1)
     crops = windows[torch.arange(n, device=images.device), :, top, left]  # (N, C, size, size)
     return crops.reshape(*lead, *crops.shape[-3:])
+
+
+def _window_range(length: int, size: int, max_shift: int | None) -> tuple[int, int]:
+    """``[lo, hi)`` of a window's first index: every position, or those within ``max_shift`` of the centre."""
+    if max_shift is None:
+        return 0, length - size + 1
+    if max_shift < 0:
+        raise ValueError(f"max_shift={max_shift} must be >= 0 (or None for an unrestricted crop)")
+    centre = (length - size) // 2
+    return max(0, centre - max_shift), min(length - size, centre + max_shift) + 1
 
 
 def center_crop(images: torch.Tensor, size: int) -> torch.Tensor:

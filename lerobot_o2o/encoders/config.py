@@ -24,6 +24,10 @@ class CurlConfig:
     cameras: list[str] = field(default_factory=lambda: list(CAMERA_NAMES))
     image_size: int = 100  # square size of the images the encoder is given (the rendered / recorded size)
     crop_size: int = 84  # square crop fed to the CNN: random during pretraining, centred at inference
+    # Random crops (pretraining and RL's augmentation) stay within this many pixels of the centred crop on
+    # each axis; None: anywhere in the image (CURL/FERM: up to +-8 px for 100 -> 84). A crop-invariant
+    # encoder cannot tell a gripper moved by a few pixels from a shifted crop; see the README's probe.
+    max_shift: int | None = None
     # -- architecture (FERM/CURL PixelEncoder) --------------------------------------------------------
     # "stacked": the views' RGB channels are stacked into one 3V-channel image, one CNN (FERM; 2.5 ms per
     # frame, 0.45 s per batch-128 update on 2 CPU cores). "per_view": one shared CNN trunk per view, outputs
@@ -50,6 +54,8 @@ class CurlConfig:
                 f"image_size={self.image_size} is smaller than crop_size={self.crop_size}: the encoder crops "
                 f"{self.crop_size} px out of each image, so use image_size >= crop_size (default 100 -> 84)"
             )
+        if self.max_shift is not None and self.max_shift < 0:
+            raise ValueError(f"max_shift={self.max_shift} must be >= 0, or null for CURL's unrestricted crop")
         if self.views not in VIEW_COMBINATIONS:
             raise ValueError(f"views={self.views!r}: choose one of {', '.join(VIEW_COMBINATIONS)}")
         for name in ("feature_dim", "num_filters", "num_layers"):

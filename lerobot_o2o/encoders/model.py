@@ -154,5 +154,8 @@ class CameraEncoder(nn.Module):
         lead = stacked.shape[:-3]
         flat = stacked.reshape(-1, *stacked.shape[-3:])
         size = self.config.crop_size
-        crops = augment.random_crop(flat, size, generator) if random_crop else augment.center_crop(flat, size)
+        if random_crop:
+            crops = augment.random_crop(flat, size, generator, self.config.max_shift)
+        else:
+            crops = augment.center_crop(flat, size)
         return self.encoder(crops).reshape(*lead, self.config.feature_dim)

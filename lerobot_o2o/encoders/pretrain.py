@@ -117,8 +117,8 @@ def pretrain(
         for update in bar:
             index = torch.randperm(num_frames, generator=generator, device=dev)[: config.batch_size]
             batch = frames[index]
-            query = random_crop(batch, config.crop_size, generator)
-            key = random_crop(batch, config.crop_size, generator)
+            query = random_crop(batch, config.crop_size, generator, config.max_shift)
+            key = random_crop(batch, config.crop_size, generator, config.max_shift)
             loss, accuracy = model.loss(query, key)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
