@@ -111,6 +111,14 @@ def test_camera_subset_and_state_mode():
         obs["environment_state"], np.r_[info["object_pos"], info["goal_pos"]], atol=1e-6
     )
     env.close()
+    env = O2OFetchEnv("reach", obs_type="pixels_agent_pos_env_state", image_size=SIZE)  # the diagnostic
+    obs, info = env.reset(seed=0)
+    assert set(obs) == {"pixels", "agent_pos", "environment_state"} and set(obs["pixels"]) == set(
+        CAMERA_NAMES
+    )
+    assert env.observation_space.contains(obs)
+    np.testing.assert_allclose(obs["environment_state"][3:], info["goal_pos"], atol=1e-6)
+    env.close()
 
 
 @pytest.mark.parametrize(

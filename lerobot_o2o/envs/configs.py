@@ -23,7 +23,9 @@ class O2OFetchEnvConfig(EnvConfig):
     )  # global,wrist for the no-GSI ablation
     image_size: int = 100  # square render size; CURL/FERM render 100 and crop 84
     multisampling: bool = False  # MSAA 4x: smoother edges, ~2x the render cost
-    obs_type: str = "pixels_agent_pos"  # or "state": agent_pos + block/goal xyz, nothing rendered
+    # or "state": agent_pos + block/goal xyz, nothing rendered; "pixels_agent_pos_env_state": both (a
+    # diagnostic for policies trained with privileged_environment_state)
+    obs_type: str = "pixels_agent_pos"
     render_mode: str = "rgb_array"  # headless only
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,))}
@@ -43,9 +45,9 @@ class O2OFetchEnvConfig(EnvConfig):
         if self.obs_type not in OBS_TYPES:
             raise ValueError(f"unknown obs_type {self.obs_type!r}: choose one of {', '.join(OBS_TYPES)}")
         self.features["agent_pos"] = PolicyFeature(type=FeatureType.STATE, shape=(10,))
-        if self.obs_type == "state":
+        if self.obs_type != "pixels_agent_pos":
             self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(6,))
-        else:
+        if self.obs_type != "state":
             for c in self.cameras:
                 shape = (self.image_size, self.image_size, 3)
                 self.features[f"pixels/{c}"] = PolicyFeature(type=FeatureType.VISUAL, shape=shape)

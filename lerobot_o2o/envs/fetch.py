@@ -8,7 +8,8 @@ Observation (LeRobot's env conventions, see ``lerobot.envs.utils.preprocess_obse
 
 With ``obs_type="state"`` nothing is rendered and the observation is ``agent_pos`` plus
 ``environment_state`` = float32 (6,) [block xyz (zeros for Reach), goal xyz]: the state-observation mode
-that isolates the RL algorithm from the representation.
+that isolates the RL algorithm from the representation. ``obs_type="pixels_agent_pos_env_state"`` gives
+both (pixels, ``agent_pos`` and ``environment_state``): a diagnostic that hands a pixel policy the true goal.
 
 ``info`` carries the full simulator state (``gripper_pos``, ``finger_pos``, ``object_pos`` — zeros for
 Reach — ``goal_pos``) for experts, probes and debugging, and ``is_success`` (the stock definition:
@@ -36,7 +37,7 @@ from lerobot_o2o.envs.state import FetchState
 MAX_EPISODE_STEPS = 50  # the stock Fetch horizon (2 s at 25 Hz)
 RENDER_FPS = 25
 MIN_IMAGE_SIZE = 16  # below this the views carry nothing usable
-OBS_TYPES = ("pixels_agent_pos", "state")
+OBS_TYPES = ("pixels_agent_pos", "state", "pixels_agent_pos_env_state")
 
 
 @dataclass(frozen=True)
@@ -143,13 +144,16 @@ class O2OFetchEnv(gym.Env):
         self._camera_ids = {c: rig.camera_id(self.sim.model, c) for c in rig.CAMERA_NAMES}
 
         agent_pos = spaces.Box(-np.inf, np.inf, (10,), dtype=np.float32)
+        env_state = spaces.Box(-np.inf, np.inf, (6,), dtype=np.float32)
         if obs_type == "state":
-            env_state = spaces.Box(-np.inf, np.inf, (6,), dtype=np.float32)
             self.observation_space = spaces.Dict({"agent_pos": agent_pos, "environment_state": env_state})
         else:
             image = spaces.Box(0, 255, (image_size, image_size, 3), dtype=np.uint8)
             pixels = spaces.Dict({c: image for c in self.cameras})
-            self.observation_space = spaces.Dict({"pixels": pixels, "agent_pos": agent_pos})
+            obs_space = {"pixels": pixels, "agent_pos": agent_pos}
+            if obs_type == "pixels_agent_pos_env_state":
+                obs_space["environment_state"] = env_state
+            self.observation_space = spaces.Dict(obs_space)
         self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
         self.state: FetchState | None = None
 
@@ -198,8 +202,10 @@ class O2OFetchEnv(gym.Env):
     def _observation(self) -> dict[str, Any]:
         if self.obs_type == "state":
             return {"agent_pos": self.state.agent_pos, "environment_state": self.state.environment_state}
-        pixels = {c: self.render_camera(c) for c in self.cameras}
-        return {"pixels": pixels, "agent_pos": self.state.agent_pos}
+        obs = {"pixels": {c: self.render_camera(c) for c in self.cameras}, "agent_pos": self.state.agent_pos}
+        if self.obs_type == "pixels_agent_pos_env_state":
+            obs["environment_state"] = self.state.environment_state
+        return obs
 
     def _move_goal_marker_and_camera(self) -> None:
         # The stock env moves the goal marker only in _render_callback (which also runs mj_forward).

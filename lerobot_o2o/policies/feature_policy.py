@@ -33,6 +33,11 @@ class FeaturePolicyConfig(PreTrainedConfig):
     finetune_encoder: bool = False
     # Feed the robot's proprioception (observation.state) beside the encoder features in pixel mode.
     use_agent_pos: bool = True
+    # Diagnostic, never a result of the method: in pixel mode also feed the true block and goal xyz
+    # (observation.environment_state) beside the features. It tells what the frozen features miss (the
+    # goal) from what the pixel pipeline costs (crop noise, feature scale); env obs_type
+    # "pixels_agent_pos_env_state" provides it at evaluation.
+    privileged_environment_state: bool = False
     # Deviation (found by measurement, README): states are normalised with std floored at this value, in
     # the state's own units (metres, metres per step). Ten demos leave some dimensions nearly constant
     # (Reach's closed fingers: std 1e-4 and 0; their velocities 1e-4): with the raw std, physics jitter
@@ -94,7 +99,9 @@ class FeaturePolicyConfig(PreTrainedConfig):
         """The low-dimensional inputs the policy reads, in order."""
         keys = [k for k in STATE_KEYS if k in self.input_features]
         if self.uses_pixels:
-            return ["observation.state"] if self.use_agent_pos and "observation.state" in keys else []
+            wanted = {"observation.state": self.use_agent_pos}
+            wanted["observation.environment_state"] = self.privileged_environment_state
+            return [k for k in keys if wanted[k]]
         return keys
 
     @property

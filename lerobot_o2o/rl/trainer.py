@@ -148,6 +148,13 @@ class Trainer:
                     f"(it has {sorted(k for k in features if k.startswith('observation.images.'))})"
                 )
             keep += ["observation.state"] if pcfg.use_agent_pos else []
+            if pcfg.privileged_environment_state:
+                if "observation.environment_state" not in features:
+                    raise ValueError(
+                        f"privileged_environment_state needs observation.environment_state, which dataset "
+                        f"{cfg.dataset.repo_id!r} does not have"
+                    )
+                keep.append("observation.environment_state")
         else:
             keep = [k for k in STATE_KEYS if k in features]
         pcfg.input_features = {k: features[k] for k in keep}
@@ -191,7 +198,10 @@ class Trainer:
         if pcfg.uses_pixels:
             cameras = [k.removeprefix("observation.images.") for k in pcfg.camera_keys]
             size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0]
-            env = O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size)
+            obs_type = (
+                "pixels_agent_pos_env_state" if pcfg.privileged_environment_state else "pixels_agent_pos"
+            )
+            env = O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size, obs_type=obs_type)
         else:
             env = O2OFetchEnv(self.cfg.task, obs_type="state")
         return TimeLimit(env, MAX_EPISODE_STEPS)
