@@ -240,11 +240,16 @@ def _curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]
     return steps, mean, [min(by_step[s]) for s in steps], [max(by_step[s]) for s in steps]
 
 
+# Identical curves (e.g. flat ones) would hide each other: each cell also gets its own dash and marker.
+_STYLES = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D"), ((0, (5, 1, 1, 1)), "v"), ((0, (1, 2)), "P")]
+
+
 def _plot_cells(ax, cells: list[Cell]) -> None:
-    for cell in cells:
+    for i, cell in enumerate(cells):
         steps, mean, low, high = _curve(cell)
         label = f"{method_label(cell.method, cell.obs)} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
-        (line,) = ax.plot(steps, mean, marker=".", lw=1.2, label=label)
+        dash, marker = _STYLES[i % len(_STYLES)]
+        (line,) = ax.plot(steps, mean, ls=dash, marker=marker, ms=3.5, mfc="none", lw=1.2, label=label)
         if len(cell.seeds) > 1:
             ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.15)
     ax.set(xlabel="online env steps", ylabel="success % (final step)", ylim=(-5, 105))
