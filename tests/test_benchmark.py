@@ -100,9 +100,13 @@ def test_experiment_cells_get_their_own_table_and_figure_not_the_papers(tmp_path
     paper_part, experiments = table.split("Experiments of this project")
     assert "CURL crops within 2 px" not in paper_part and "o2o_shift2" not in paper_part
     rows = [line for line in experiments.splitlines() if line.startswith("| Reach |")]
-    assert rows[0].startswith("| Reach | `o2o` | pixels | 1 | 10 | 30 | 4k | the default (reference) |")
+    assert rows[0].startswith(
+        "| Reach | `o2o` | pixels | 1 | 10 | never | 30 | 4k | the default (reference) |"
+    )
     # final = mean of the last 3 evaluations: (0.5 + 0.6 + 0.7) / 3
-    assert rows[1].startswith("| Reach | `o2o_shift2` | pixels | 1 | 0 | 60 | 4k | O2O with GSI; the encoder")
+    assert rows[1].startswith(
+        "| Reach | `o2o_shift2` | pixels | 1 | 0 | never | 60 | 4k | O2O with GSI; the encoder"
+    )
     assert sorted(p.name for p in written["figures"]) == [
         "ablation_reach.png",
         "curves_reach.png",

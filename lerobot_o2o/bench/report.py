@@ -215,17 +215,18 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
             rows.append(
                 f"| {TASK_TITLES[task]} | `{cell.method}` | {obs} | {len(m)} | "
                 f"{summarize(start).percent() if start else '–'} | "
+                f"{summarize([x.steps_to_90 for x in m]).steps()} | "
                 f"{summarize([x.final_success for x in m]).percent()} | "
                 f"{min(x.online_steps for x in m) / 1000:g}k | {about} |"
             )
     return [
         "",
         'Experiments of this project (not the paper\'s methods; `"experiment": true` in '
-        "`configs/methods/`), beside the default O2O cell: success % at the end of the offline phase and "
-        "final, median [min–max] over seeds.",
+        "`configs/methods/`), beside the default O2O cell: success % at the end of the offline phase, steps to "
+        "90% and final success %, median [min–max] over seeds (metrics as in the table above).",
         "",
-        "| task | method | obs | seeds | end of offline | final | budget | what changes |",
-        "|---|---|---|---|---|---|---|---|",
+        "| task | method | obs | seeds | end of offline | steps to 90% | final | budget | what changes |",
+        "|---|---|---|---|---|---|---|---|---|",
         *rows,
     ]
 
