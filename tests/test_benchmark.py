@@ -194,49 +194,19 @@ def test_every_state_method_runs_a_few_hundred_steps_end_to_end_and_aggregates(t
 
 
 @pytest.mark.slow
-def test_the_no_gsi_ablation_trains_on_its_encoders_two_views(tmp_path):
+def run_tiny_pixel_cell(tmp_path, method, cameras=("global", "wrist", "goal")):
+    """A 20-step Reach pixel cell of ``method`` on a tiny random-init encoder; returns its saved policy."""
     from lerobot_o2o.bench.cells import run_cell
     from lerobot_o2o.encoders.checkpoint import save_encoder
     from lerobot_o2o.encoders.config import CurlConfig
     from lerobot_o2o.encoders.model import PixelEncoder
     from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
 
-    curl = CurlConfig(cameras=["global", "wrist"], num_filters=4, feature_dim=16, updates=0)  # plumbing only
-    save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder_no_gsi")
-    run_cell(
-        "reach",
-        "o2o_no_gsi",
-        seed=0,
-        obs="pixels",
-        online_steps=20,
-        results_root=tmp_path / "results",
-        runs_root=tmp_path / "runs",
-        extra_args=[
-            f"--policy.encoder_path={tmp_path / 'encoder_no_gsi'}",
-            "--policy.offline_steps=5",
-            "--eval.every=20",
-            "--eval.episodes=1",
-            "--checkpoint_every=20",
-            "--num_crops=1",
-            "--batch_size=16",
-        ],
-    )
-    policy = O2OTD3Policy.from_pretrained(tmp_path / "runs" / "reach" / "o2o_no_gsi" / "seed0" / "policy")
-    assert policy.config.camera_keys == ["observation.images.global", "observation.images.wrist"]
-
-
-def test_the_privileged_goal_diagnostic_feeds_the_true_goal_beside_the_features(tmp_path):
-    from lerobot_o2o.bench.cells import run_cell
-    from lerobot_o2o.encoders.checkpoint import save_encoder
-    from lerobot_o2o.encoders.config import CurlConfig
-    from lerobot_o2o.encoders.model import PixelEncoder
-    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
-
-    curl = CurlConfig(num_filters=4, feature_dim=16, updates=0)  # plumbing only
+    curl = CurlConfig(cameras=list(cameras), num_filters=4, feature_dim=16, updates=0)  # plumbing only
     save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
     run_cell(
         "reach",
-        "o2o_privileged_goal",
+        method,
         seed=0,
         obs="pixels",
         online_steps=20,
@@ -252,9 +222,16 @@ def test_the_privileged_goal_diagnostic_feeds_the_true_goal_beside_the_features(
             "--batch_size=16",
         ],
     )
-    policy = O2OTD3Policy.from_pretrained(
-        tmp_path / "runs" / "reach" / "o2o_privileged_goal" / "seed0" / "policy"
-    )
+    return O2OTD3Policy.from_pretrained(tmp_path / "runs" / "reach" / method / "seed0" / "policy")
+
+
+def test_the_no_gsi_ablation_trains_on_its_encoders_two_views(tmp_path):
+    policy = run_tiny_pixel_cell(tmp_path, "o2o_no_gsi", cameras=("global", "wrist"))
+    assert policy.config.camera_keys == ["observation.images.global", "observation.images.wrist"]
+
+
+def test_the_privileged_goal_diagnostic_feeds_the_true_goal_beside_the_features(tmp_path):
+    policy = run_tiny_pixel_cell(tmp_path, "o2o_privileged_goal")
     assert policy.config.state_keys == ["observation.state", "observation.environment_state"]
     assert policy.obs_dim == 16 + 10 + 6  # features + agent_pos + block/goal xyz
 

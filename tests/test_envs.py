@@ -113,9 +113,8 @@ def test_camera_subset_and_state_mode():
     env.close()
     env = O2OFetchEnv("reach", obs_type="pixels_agent_pos_env_state", image_size=SIZE)  # the diagnostic
     obs, info = env.reset(seed=0)
-    assert set(obs) == {"pixels", "agent_pos", "environment_state"} and set(obs["pixels"]) == set(
-        CAMERA_NAMES
-    )
+    assert set(obs) == {"pixels", "agent_pos", "environment_state"}
+    assert set(obs["pixels"]) == set(CAMERA_NAMES)
     assert env.observation_space.contains(obs)
     np.testing.assert_allclose(obs["environment_state"][3:], info["goal_pos"], atol=1e-6)
     env.close()

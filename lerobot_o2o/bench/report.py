@@ -105,6 +105,12 @@ def is_experiment(method: str) -> bool:
         return False
 
 
+def split_experiments(cells: list[Cell]) -> tuple[list[Cell], list[Cell]]:
+    """(the paper's methods' cells, the experiment cells), each method's config read once."""
+    flags = {m: is_experiment(m) for m in {c.method for c in cells}}
+    return [c for c in cells if not flags[c.method]], [c for c in cells if flags[c.method]]
+
+
 def _sort_key(cell: Cell) -> tuple[int, int, str]:
     order = METHOD_ORDER.index(cell.method) if cell.method in METHOD_ORDER else -1
     return (cell.obs == "state", order, cell.cell)
@@ -198,7 +204,7 @@ def handover_lines(cells: list[Cell]) -> list[str]:
 
 def experiment_lines(cells: list[Cell]) -> list[str]:
     """The experiment cells, each task and observation mode beside its default O2O cell (the reference)."""
-    experiments = [c for c in cells if is_experiment(c.method)]
+    _, experiments = split_experiments(cells)
     if not experiments:
         return []
     groups = sorted({(c.task, c.obs) for c in experiments}, key=lambda g: (TASKS.index(g[0]), g[1]))
@@ -264,9 +270,8 @@ def _transition_steps(cell: Cell) -> int:
 
 
 def write_figures(cells: list[Cell], out: Path) -> list[Path]:
-    experiment_cells = [c for c in cells if is_experiment(c.method)]
-    reference_cells = cells
-    cells = [c for c in cells if not is_experiment(c.method)]
+    all_cells = cells
+    cells, experiment_cells = split_experiments(all_cells)  # the paper's figures show the paper's methods
     import matplotlib
 
     matplotlib.use("Agg")
@@ -307,7 +312,7 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
         modes = sorted({c.obs for c in group}, reverse=True)
         fig, axes = plt.subplots(1, len(modes), figsize=(6.5 * len(modes), 4), squeeze=False)
         for ax, mode in zip(axes[0], modes, strict=True):
-            ref = [c for c in reference_cells if c.task == task and c.cell == cell_name("o2o", mode)]
+            ref = [c for c in all_cells if c.task == task and c.cell == cell_name("o2o", mode)]
             _plot_cells(ax, ref + sorted((c for c in group if c.obs == mode), key=lambda c: c.cell))
             ax.set_title(f"{TASK_TITLES[task]} ({mode}): experiments vs the default O2O", fontsize=9)
         fig.tight_layout()
@@ -341,7 +346,7 @@ def aggregate(results: Path) -> dict[str, Any]:
         raise FileNotFoundError(
             f"no benchmark cells under {results} (expected <task>/<cell>/seed<k>/eval.jsonl)"
         )
-    paper_cells = [c for c in cells if not is_experiment(c.method)]
+    paper_cells, _ = split_experiments(cells)
     table = table_markdown(paper_cells) + "\n".join(experiment_lines(cells)) + "\n"
     (results / "table.md").write_text(table)
     figures = write_figures(cells, results)

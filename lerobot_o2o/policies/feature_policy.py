@@ -99,8 +99,10 @@ class FeaturePolicyConfig(PreTrainedConfig):
         """The low-dimensional inputs the policy reads, in order."""
         keys = [k for k in STATE_KEYS if k in self.input_features]
         if self.uses_pixels:
-            wanted = {"observation.state": self.use_agent_pos}
-            wanted["observation.environment_state"] = self.privileged_environment_state
+            wanted = {
+                "observation.state": self.use_agent_pos,
+                "observation.environment_state": self.privileged_environment_state,
+            }
             return [k for k in keys if wanted[k]]
         return keys
 
