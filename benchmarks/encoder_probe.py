@@ -3,6 +3,7 @@
     python benchmarks/encoder_probe.py [--data_dir datasets] [--updates 1600] [--tasks reach push pick_and_place]
         [--work_dir outputs/encoder_probe] [--out benchmarks/results/encoder_probe.json] [--force]
         [--redo_throughput] [--curve reach [--curve_updates 1600 --curve_every 200]]
+        [--encoders outputs/encoders/reach_expert outputs/encoders/reach_expert_keypoints ...]
 
 For each task the probe is fitted on the frames of the task's two datasets (``<data_dir>/<task>_expert`` and
 ``<task>_non_expert``: the same fitting set for every encoder) and scored on held-out episodes recorded here
@@ -11,6 +12,10 @@ with other seeds (expert at seeds 50000+, non-expert at 60000+, ``--heldout_epis
 same network at its random initialisation; each with the three cameras (global, wrist, goal) and without the
 goal-aware view (global, wrist: a separate encoder). Targets: gripper xyz, block xyz (none in Reach), goal xyz,
 finger opening; ridge alpha chosen on an episode-wise validation split (lerobot_o2o.encoders.probe).
+
+``--encoders`` probes existing encoder folders (any lerobot-o2o-pretrain output) on the same frames of each
+task in ``--tasks``, as cells ``<task>/<--tag>/<folder name>``: the quick check of an encoder variant before
+spending RL runs on it (a Reach probe takes about a minute; an RL cell from pixels 15).
 
 Resumable: every finished cell is written to ``--out`` at once and skipped on the next run (``--force`` redoes
 them); pretrained encoders are kept under ``--work_dir/encoders`` and reused when their update count matches.
@@ -98,6 +103,18 @@ def get_encoder(
     return FrozenEncoder.from_pretrained(folder), info
 
 
+def folder_encoder(folder: Path) -> tuple[FrozenEncoder, dict]:
+    """An encoder pretrained elsewhere, with what its pretraining wrote about itself (when it did)."""
+    encoder = FrozenEncoder.from_pretrained(folder)
+    metrics_file = folder / METRICS_NAME
+    metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    info = {k: metrics.get(k) for k in ("updates", "final_loss", "final_accuracy", "seconds")}
+    info.update(
+        folder=str(folder), cameras=list(encoder.cameras), source=metrics.get("data", {}).get("source")
+    )
+    return encoder, info
+
+
 def features(encoder: FrozenEncoder, frames: Frames) -> np.ndarray:
     return encoder.encode({c: frames.images[c] for c in encoder.cameras}).numpy()
 
@@ -117,6 +134,21 @@ class ProbeData:
             features(encoder, self.test),
             probe_targets(self.test.state, self.test.environment_state),
         )
+
+    def cell(self, encoder: FrozenEncoder, info: dict, start: float) -> dict:
+        """One result cell: the encoder's info, its probe, the frame counts and the time since ``start``."""
+        return {
+            "encoder": info,
+            "probe": self.probe(encoder),
+            "fit_frames": len(self.fit),
+            "fit_source": self.fit.source,
+            "test_frames": len(self.test),
+            "cell_seconds": round(time.perf_counter() - start, 1),
+        }
+
+
+def r2_of(cell: dict) -> dict:
+    return {t: round(cell["probe"][t]["r2"], 3) for t in TARGETS if cell["probe"][t]["r2"] is not None}
 
 
 def probe_curve(task: str, data: ProbeData, data_dir: Path, work_dir: Path, updates: int, every: int) -> dict:
@@ -213,17 +245,25 @@ def throughput(cameras: list[str], views: str = "stacked", repeats: int = 7) -> 
     }
 
 
+def _r2_text(probe: dict, target: str) -> str:
+    """'-' for a constant target, or one probed before the target existed (goal_from_gripper)."""
+    r2 = probe.get(target, {}).get("r2")
+    return "-" if r2 is None else f"{r2:.3f}"
+
+
 def markdown(results: dict) -> str:
     lines = [
-        "| task | cameras | encoder | updates | R² gripper | R² block | R² goal | R² fingers | final acc |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | cameras | encoder | updates | R² gripper | R² block | R² goal | R² fingers | R² goal − gripper "
+        "| final acc |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, cell in results["cells"].items():
         task, camset, source = key.split("/")
-        r2 = ["-" if cell["probe"][t]["r2"] is None else f"{cell['probe'][t]['r2']:.3f}" for t in TARGETS]
+        r2 = [_r2_text(cell["probe"], t) for t in TARGETS]
         acc = cell["encoder"].get("final_accuracy")
+        cameras = cell["encoder"].get("cameras") or CAMERA_SETS[camset]
         lines.append(
-            f"| {task} | {'+'.join(CAMERA_SETS[camset])} | {source} | {cell['encoder']['updates']} | "
+            f"| {task} | {'+'.join(cameras)} | {source} | {cell['encoder']['updates']} | "
             + " | ".join(r2)
             + f" | {'-' if acc is None else f'{acc:.2f}'} |"
         )
@@ -237,11 +277,11 @@ def curves_markdown(curves: dict) -> str:
             f"{key}, held-out R² along one run ({curve['pretrain_seconds']:.0f} s for {curve['updates']} updates, "
             f"probing excluded; load average {curve['load_average_at_start']:.1f} at start):",
             "",
-            "| updates | loss | acc | R² gripper | R² block | R² goal | R² fingers |",
-            "|---|---|---|---|---|---|---|",
+            "| updates | loss | acc | R² gripper | R² block | R² goal | R² fingers | R² goal − gripper |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for row in curve["rows"]:
-            r2 = ["-" if row[t]["r2"] is None else f"{row[t]['r2']:.3f}" for t in TARGETS]
+            r2 = [_r2_text(row, t) for t in TARGETS]
             loss = f"{row['loss']:.3f}" if "loss" in row else "-"
             acc = f"{row['accuracy']:.2f}" if "accuracy" in row else "-"
             lines.append(f"| {row['update']} | {loss} | {acc} | " + " | ".join(r2) + " |")
@@ -276,6 +316,15 @@ def main() -> None:
     parser.add_argument("--curve_updates", type=int, default=1600, help="updates of the --curve run")
     parser.add_argument("--curve_every", type=int, default=200, help="probe every N updates of it")
     parser.add_argument("--force", action="store_true", help="redo cells that already have a result")
+    parser.add_argument("--encoders", nargs="*", default=[], help="encoder folders to probe as they are")
+    parser.add_argument(
+        "--fit_datasets",
+        nargs="*",
+        default=[],
+        help="dataset folders to fit the probe on instead of the task's two 10-episode datasets (which hold "
+        "only 20 goals: the goal's R² needs more episodes)",
+    )
+    parser.add_argument("--tag", default="folder", help="middle part of --encoders' cell keys")
     parser.add_argument(
         "--redo_throughput", action="store_true", help="re-time throughput (e.g. on a quiet machine)"
     )
@@ -313,9 +362,23 @@ def main() -> None:
 
     def probe_data(task: str) -> ProbeData:
         cams = CAMERA_SETS["gsi"]
-        fit = concat([load_frames(data_dir / f"{task}_{m}", cams, 100) for m in HELDOUT_SEEDS])
+        fit_roots = args.fit_datasets or [data_dir / f"{task}_{m}" for m in HELDOUT_SEEDS]
+        fit = concat([load_frames(Path(root), cams, 100) for root in fit_roots])
         heldout = [heldout_root(work_dir, task, m, args.heldout_episodes) for m in HELDOUT_SEEDS]
         return ProbeData(fit, concat([load_frames(root, cams, 100) for root in heldout]))
+
+    if args.encoders:  # only these folders: the quick check of a variant
+        for task in args.tasks:
+            data = probe_data(task)
+            for folder in map(Path, args.encoders):
+                start = time.perf_counter()
+                encoder, info = folder_encoder(folder)
+                key = f"{task}/{args.tag}/{folder.name}"
+                results["cells"][key] = data.cell(encoder, info, start)
+                save()
+                print(f"{key}: R² {r2_of(results['cells'][key])}", flush=True)
+        print("\n" + markdown(results))
+        return
 
     for task in args.tasks:
         todo = [
@@ -332,18 +395,10 @@ def main() -> None:
             encoder, info = get_encoder(
                 task, source, CAMERA_SETS[camset], args.updates, data_dir, work_dir, camset
             )
-            probe = data.probe(encoder)
             key = f"{task}/{camset}/{source}"
-            results["cells"][key] = {
-                "encoder": info,
-                "probe": probe,
-                "fit_frames": len(data.fit),
-                "test_frames": len(data.test),
-                "cell_seconds": round(time.perf_counter() - start, 1),
-            }
+            results["cells"][key] = data.cell(encoder, info, start)
             save()
-            r2 = {t: probe[t]["r2"] for t in TARGETS}
-            print(f"{key}: updates {info['updates']}, R² {r2}", flush=True)
+            print(f"{key}: updates {info['updates']}, R² {r2_of(results['cells'][key])}", flush=True)
 
     for task in args.curve:
         key = f"{task}/gsi/expert"

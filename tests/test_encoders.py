@@ -15,7 +15,7 @@ from lerobot_o2o.encoders import CurlConfig, CurlModel, FrozenEncoder
 from lerobot_o2o.encoders.augment import center_crop, random_crop
 from lerobot_o2o.encoders.checkpoint import push_encoder
 from lerobot_o2o.encoders.dataset import load_frames
-from lerobot_o2o.encoders.model import CameraEncoder
+from lerobot_o2o.encoders.model import CameraEncoder, SpatialSoftmax
 from lerobot_o2o.encoders.pretrain import pretrain, write_output
 from lerobot_o2o.scripts import pretrain as pretrain_cli
 
@@ -150,6 +150,50 @@ def test_default_encoder_is_the_ferm_architecture():
     assert encoder.fc.in_features == 32 * 35 * 35 and encoder.fc.out_features == 256
     out = encoder(torch.zeros(2, 9, 84, 84, dtype=torch.uint8))
     assert out.shape == (2, 256)
+
+
+def test_spatial_softmax_reads_the_position_of_what_a_map_lights_up():
+    readout = SpatialSoftmax(channels=1, side=5, num_keypoints=1)
+    with torch.no_grad():
+        readout.keypoints.weight.fill_(1.0)
+        readout.keypoints.bias.zero_()
+        readout.log_temperature.fill_(math.log(0.01))  # sharp: the expectation sits on the brightest pixel
+    maps = torch.zeros(2, 1, 5, 5)
+    maps[0, 0, 1, 4] = 1.0  # row 1 (y = -0.5), column 4 (x = 1)
+    maps[1, 0, 2, 2] = 1.0  # the centre
+    assert torch.allclose(readout(maps), torch.tensor([[1.0, -0.5], [0.0, 0.0]]), atol=1e-4)
+
+
+def test_keypoint_encoder_has_its_readout_and_reloads_with_identical_features(frames, tmp_path):
+    config = tiny_config(readout="spatial_softmax", num_keypoints=6, updates=4)
+    result = pretrain(config, frames.stacked(CAMERAS), log_every=2, progress=False)
+    encoder = result.model.query_encoder
+    assert encoder.spatial_softmax is not None and encoder.fc.in_features == 2 * 6
+    folder = write_output(result, tmp_path / "keypoints", data={"source": "synthetic"})
+    loaded = FrozenEncoder.from_pretrained(folder)
+    with torch.no_grad():
+        expected = encoder(center_crop(frames.stacked(CAMERAS)[:4], CROP))
+    assert torch.equal(loaded.encode({c: frames.images[c][:4] for c in CAMERAS}), expected)
+    with pytest.raises(ValueError, match="readout='keypoints': choose one of flatten, spatial_softmax"):
+        CurlConfig(readout="keypoints")
+
+
+def test_action_auxiliary_learns_the_frames_actions_and_needs_them(frames):
+    stacked = frames.stacked(CAMERAS)
+    # An action the image determines: each view's mean brightness (centred), so the head can learn it.
+    actions = (stacked.float().mean(dim=(2, 3)).reshape(len(stacked), 3, 3).mean(-1) / 255.0 - 0.5) * 4
+    config = tiny_config(action_weight=10.0, updates=60)
+    result = pretrain(config, stacked, log_every=20, progress=False, actions=actions)
+    mse = [row["action_mse"] for row in result.history]
+    assert mse[-1] < 0.5 * mse[0]
+    plain = pretrain(tiny_config(updates=20), stacked, log_every=20, progress=False)
+    assert "action_mse" not in plain.history[-1]
+    with pytest.raises(ValueError, match=r"action_weight=10\.0 needs each frame's action"):
+        pretrain(config, stacked, progress=False)
+    with pytest.raises(ValueError, match="one per frame"):
+        pretrain(config, stacked, progress=False, actions=actions[:5])
+    with pytest.raises(ValueError, match=r"action_weight=-1\.0 must be >= 0"):
+        CurlConfig(action_weight=-1.0)
 
 
 def test_key_encoder_moves_towards_the_query_encoder_by_exactly_tau():
@@ -337,6 +381,16 @@ def test_cli_pretrains_and_writes_the_output_folder(dataset_root, tmp_path, caps
     assert exit_info.value.code == 2 and "already exists" in capsys.readouterr().err
     pretrain_cli.main([f"--config_path={out / 'train_config.json'}", "--overwrite=true"])
     assert FrozenEncoder.from_pretrained(out).config.updates == 4
+
+
+def test_cli_feeds_the_datasets_actions_to_the_action_auxiliary(dataset_root, tmp_path):
+    out = tmp_path / "encoder"
+    args = [f"--dataset.root={dataset_root}", f"--output_dir={out}", "--curl.updates=2", "--log_every=2"]
+    pretrain_cli.main([*args, *TINY_ARGS, "--curl.action_weight=1.0"])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["history"][-1]["action_mse"] >= 0.0  # the synthetic actions are zeros
+    assert "predicted each frame's recorded action" in (out / "README.md").read_text()
+    assert FrozenEncoder.from_pretrained(out).config.action_weight == 1.0
 
 
 @pytest.mark.parametrize(

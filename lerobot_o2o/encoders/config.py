@@ -14,6 +14,7 @@ from typing import Any
 from lerobot_o2o.envs import CAMERA_NAMES, check_cameras
 
 VIEW_COMBINATIONS = ("stacked", "per_view")
+READOUTS = ("flatten", "spatial_softmax")
 
 
 @dataclass
@@ -36,6 +37,12 @@ class CurlConfig:
     feature_dim: int = 256  # size of the encoded state (the paper's 256; FERM's default is 50)
     num_filters: int = 32  # channels of every conv layer
     num_layers: int = 4  # 3x3 conv layers; the first has stride 2, the rest stride 1
+    # How the last feature map becomes the state. "flatten": FERM/CURL's Linear over the whole map.
+    # "spatial_softmax": a 1x1 conv to `num_keypoints` maps, a softmax over each map's pixels and its expected
+    # (x, y) (Levine et al. 2016), then the Linear + LayerNorm: positions stay linear in the features, which the
+    # flattened readout's contrastive training loses (README "Pixel-representation experiments").
+    readout: str = "flatten"
+    num_keypoints: int = 64  # spatial_softmax only: keypoints, each giving 2 coordinates to the Linear layer
     # -- contrastive pretraining ----------------------------------------------------------------------
     # Key-encoder EMA rate per update: k <- (1 - tau) k + tau q. FERM's encoder_tau (0.05, with
     # --warmup_cpc_ema) for its 1600 CURL warm-up updates; CURL's SAC runs use 0.05 every 2nd step.
@@ -43,6 +50,11 @@ class CurlConfig:
     lr: float = 1e-3  # Adam learning rate for the query encoder and W (FERM/CURL encoder_lr)
     batch_size: int = 128  # frames per update; the other B-1 frames of the batch are each anchor's negatives
     updates: int = 1600  # contrastive updates (FERM's --warmup_cpc 1600)
+    # Weight of an auxiliary loss beside InfoNCE: a linear head predicts the dataset's action at each frame
+    # from its query features (MSE). 0: plain CURL (the paper). > 0: the features must hold what the
+    # demonstrator's action depends on (in Reach: the goal relative to the gripper), which CURL alone drops
+    # (README "Pixel-representation experiments"). Uses the demos' actions, which the offline phase clones anyway.
+    action_weight: float = 0.0
     seed: int = 0  # seeds the initial weights, the batch sampling and the crops
 
     def __post_init__(self):
@@ -58,13 +70,17 @@ class CurlConfig:
             raise ValueError(f"max_shift={self.max_shift} must be >= 0, or null for CURL's unrestricted crop")
         if self.views not in VIEW_COMBINATIONS:
             raise ValueError(f"views={self.views!r}: choose one of {', '.join(VIEW_COMBINATIONS)}")
-        for name in ("feature_dim", "num_filters", "num_layers"):
+        if self.readout not in READOUTS:
+            raise ValueError(f"readout={self.readout!r}: choose one of {', '.join(READOUTS)}")
+        for name in ("feature_dim", "num_filters", "num_layers", "num_keypoints"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
         if self.batch_size < 2:
             raise ValueError(f"batch_size={self.batch_size}: InfoNCE needs >= 2 frames per batch (negatives)")
         if self.updates < 0:
             raise ValueError(f"updates={self.updates} must be >= 0")
+        if self.action_weight < 0:
+            raise ValueError(f"action_weight={self.action_weight} must be >= 0 (0: plain CURL)")
         if not 0.0 <= self.key_encoder_tau <= 1.0:
             raise ValueError(f"key_encoder_tau={self.key_encoder_tau} must be in [0, 1]")
 

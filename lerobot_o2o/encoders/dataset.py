@@ -26,6 +26,7 @@ class Frames:
     state: np.ndarray | None  # (N, 10) observation.state (gripper xyz, fingers, their deltas), if present
     environment_state: np.ndarray | None  # (N, 6) block xyz, goal xyz, if present
     source: str  # where they came from (for cards and logs)
+    action: np.ndarray | None = None  # (N, A) the recorded action at each frame, if present
 
     def __len__(self) -> int:
         return len(self.episode_index)
@@ -109,4 +110,5 @@ def load_frames(
         state=column("observation.state"),
         environment_state=column("observation.environment_state"),
         source=f"{dataset.repo_id} ({dataset.root})",
+        action=column("action"),
     )

@@ -3,6 +3,7 @@
 * :class:`PixelEncoder` — 3x3 convs (``num_filters`` channels, strides 2,1,1,...) + Linear + LayerNorm, from the
   stacked views of one time step (``3V`` x crop x crop) to a ``feature_dim`` state. No tanh after the LayerNorm:
   FERM/CURL build their encoders with ``output_logits=True``.
+  ``readout="spatial_softmax"`` replaces the flattened map by keypoints (:class:`SpatialSoftmax`).
 * :class:`CurlModel` — query encoder (trained), key encoder (an EMA copy, no gradient), and the learned matrix W
   of the similarity ``q^T W k``. The positive of each anchor is the other crop of the same frame, the negatives
   the other frames of the batch (Laskin et al. 2020, Alg. 1).
@@ -36,6 +37,27 @@ def _orthogonal_init(module: nn.Module) -> None:
         nn.init.orthogonal_(module.weight[:, :, mid, mid], nn.init.calculate_gain("relu"))
 
 
+class SpatialSoftmax(nn.Module):
+    """``(B, C, H, W)`` -> ``(B, 2K)``: a 1x1 conv to K maps, a softmax over each map's pixels, its expected
+    (x, y) in [-1, 1]. A learned temperature sharpens or widens the softmax; coordinates move linearly with
+    what each map tracks, so a Linear layer after it can read positions and their differences."""
+
+    def __init__(self, channels: int, side: int, num_keypoints: int):
+        super().__init__()
+        self.keypoints = nn.Conv2d(channels, num_keypoints, 1)
+        self.log_temperature = nn.Parameter(torch.zeros(()))
+        coords = torch.linspace(-1.0, 1.0, side)
+        grid_y, grid_x = torch.meshgrid(coords, coords, indexing="ij")
+        self.register_buffer(
+            "grid", torch.stack([grid_x.flatten(), grid_y.flatten()], dim=1), persistent=False
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        maps = self.keypoints(x).flatten(2)  # (B, K, H*W)
+        attention = torch.softmax(maps / self.log_temperature.exp(), dim=-1)
+        return (attention @ self.grid).flatten(1)  # (B, K, 2) -> (B, 2K)
+
+
 class PixelEncoder(nn.Module):
     """Stacked views ``(B, 3V, S, S)`` -> ``(B, feature_dim)``.
 
@@ -59,7 +81,15 @@ class PixelEncoder(nn.Module):
                 f"crop_size={config.crop_size} is too small for {config.num_layers} conv layers: "
                 "use a larger crop or fewer layers"
             )
-        flat = config.num_filters * side * side * (self.num_views if self.per_view else 1)
+        maps = self.num_views if self.per_view else 1
+        if config.readout == "spatial_softmax":
+            self.spatial_softmax: SpatialSoftmax | None = SpatialSoftmax(
+                config.num_filters, side, config.num_keypoints
+            )
+            flat = 2 * config.num_keypoints * maps
+        else:
+            self.spatial_softmax = None
+            flat = config.num_filters * side * side * maps
         self.fc = nn.Linear(flat, config.feature_dim)
         self.ln = nn.LayerNorm(config.feature_dim)
         self.apply(_orthogonal_init)
@@ -71,6 +101,8 @@ class PixelEncoder(nn.Module):
             x = x.reshape(batch * self.num_views, 3, *x.shape[-2:])
         for conv in self.convs:
             x = torch.relu(conv(x))
+        if self.spatial_softmax is not None:
+            x = self.spatial_softmax(x)
         return self.ln(self.fc(x.reshape(batch, -1)))
 
 
@@ -97,7 +129,12 @@ class CurlModel(nn.Module):
 
         Accuracy is the fraction of anchors whose most similar key is their own positive (chance: 1/B).
         """
-        z_query = self.query_encoder(query_crops)
+        return self.contrastive_loss(self.query_encoder(query_crops), key_crops)
+
+    def contrastive_loss(
+        self, z_query: torch.Tensor, key_crops: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`loss` from query features already computed (an auxiliary loss can share them)."""
         with torch.no_grad():
             z_key = self.key_encoder(key_crops)
         logits = self.compute_logits(z_query, z_key)

@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import torch
+import torch.nn.functional as F
+from torch import nn
 
 from lerobot_o2o.encoders.augment import random_crop
 from lerobot_o2o.encoders.checkpoint import save_encoder
@@ -79,8 +81,12 @@ def pretrain(
     device: str = "cpu",
     progress: bool = True,
     on_log: Callable[[int, CurlModel], None] | None = None,
+    actions: torch.Tensor | None = None,
 ) -> PretrainResult:
     """Train a :class:`CurlModel` on ``frames`` = uint8 ``(N, 3V, image_size, image_size)`` (stacked views).
+
+    ``actions`` ``(N, A)``: each frame's recorded action, for the auxiliary head of ``config.action_weight``
+    (required when it is > 0, unused otherwise).
 
     ``on_log(update, model)`` is called after each log (e.g. to probe the encoder along the way); the model is
     in train mode and must be left unchanged.
@@ -106,11 +112,17 @@ def pretrain(
     frames = frames.to(dev)
     model = CurlModel(config).to(dev)
     model.train()
-    optimizer = torch.optim.Adam(model.optim_params(), lr=config.lr, fused=dev.type in ("cpu", "cuda"))
+    action_head = _action_head(config, actions, num_frames)
+    params = model.optim_params()
+    if action_head is not None:
+        action_head = action_head.to(dev)
+        actions = torch.as_tensor(actions, dtype=torch.float32, device=dev)
+        params += list(action_head.parameters())
+    optimizer = torch.optim.Adam(params, lr=config.lr, fused=dev.type in ("cpu", "cuda"))
     generator = torch.Generator(device=dev).manual_seed(config.seed)
 
     result = PretrainResult(model, config, num_frames=num_frames)
-    window_loss, window_acc, window_n = 0.0, 0.0, 0
+    window_loss, window_acc, window_action, window_n = 0.0, 0.0, 0.0, 0
     start = time.perf_counter()
     bar = tqdm(range(1, config.updates + 1), desc="curl pretrain", unit="upd", disable=not progress)
     with logging_redirect_tqdm():
@@ -119,7 +131,12 @@ def pretrain(
             batch = frames[index]
             query = random_crop(batch, config.crop_size, generator, config.max_shift)
             key = random_crop(batch, config.crop_size, generator, config.max_shift)
-            loss, accuracy = model.loss(query, key)
+            z_query = model.query_encoder(query)
+            loss, accuracy = model.contrastive_loss(z_query, key)
+            if action_head is not None:  # the task-aware auxiliary (config.action_weight)
+                action_mse = F.mse_loss(action_head(z_query), actions[index])
+                window_action += action_mse.item()
+                loss = loss + config.action_weight * action_mse
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -135,6 +152,8 @@ def pretrain(
                     "accuracy": window_acc / window_n,
                     "seconds": time.perf_counter() - start,
                 }
+                if action_head is not None:
+                    row["action_mse"] = window_action / window_n
                 result.history.append(row)
                 bar.set_postfix(loss=f"{row['loss']:.3f}", acc=f"{row['accuracy']:.2f}")
                 log.info(
@@ -146,12 +165,30 @@ def pretrain(
                     1 / config.batch_size,
                     row["seconds"] / update,
                 )
-                window_loss, window_acc, window_n = 0.0, 0.0, 0
+                window_loss, window_acc, window_action, window_n = 0.0, 0.0, 0.0, 0
                 if on_log is not None:
                     on_log(update, model)
     result.seconds = time.perf_counter() - start
     model.eval()
     return result
+
+
+def _action_head(config: CurlConfig, actions: torch.Tensor | None, num_frames: int) -> nn.Linear | None:
+    """The auxiliary action head (seeded like the encoder), or None for plain CURL."""
+    if config.action_weight == 0:
+        return None
+    if actions is None:
+        raise ValueError(
+            f"action_weight={config.action_weight} needs each frame's action, and none was given: use a "
+            "dataset with an 'action' column, or --curl.action_weight=0 for plain CURL"
+        )
+    if actions.ndim != 2 or actions.shape[0] != num_frames:
+        raise ValueError(
+            f"expected actions shaped ({num_frames}, A), one per frame, found {tuple(actions.shape)}"
+        )
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed + 1)
+        return nn.Linear(config.feature_dim, actions.shape[1])
 
 
 def write_output(
@@ -207,6 +244,12 @@ def check_output_dir(output_dir: Path, overwrite: bool) -> None:
 def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
     cfg = result.config
     final = result.final
+    auxiliary = (
+        f"- auxiliary: a linear head predicted each frame's recorded action (MSE, weight {cfg.action_weight}; "
+        f"final MSE {final['action_mse']:.4f})\n"
+        if "action_mse" in final
+        else ""
+    )
     tags = "\n".join(f"- {t}" for t in ["lerobot-o2o", "curl", "contrastive", "fetch", "robotics"])
     return (
         f"---\nlicense: apache-2.0\nlibrary_name: lerobot-o2o\ntags:\n{tags}\n---\n\n"
@@ -220,6 +263,7 @@ def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
         f"tau {cfg.key_encoder_tau}, seed {cfg.seed}\n"
         f"- final loss {final['loss']:.4f}, contrastive accuracy {final['accuracy']:.3f} "
         f"(chance {1 / cfg.batch_size:.3f}; mean over the last log window)\n"
+        f"{auxiliary}"
         f"- time: {result.seconds:.0f} s on {torch.get_num_threads()} torch threads "
         f"({result.frames_per_second:.0f} frames/s)\n\n"
         "## Use\n\n```python\nfrom lerobot_o2o.encoders import FrozenEncoder\n\n"

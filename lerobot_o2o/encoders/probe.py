@@ -16,17 +16,21 @@ from dataclasses import dataclass
 import numpy as np
 
 ALPHAS = tuple(10.0 ** np.arange(-3, 5))  # ridge strengths tried (features are standardised, so ~N scale)
-TARGETS = ("gripper_pos", "object_pos", "goal_pos", "finger_width")
+TARGETS = ("gripper_pos", "object_pos", "goal_pos", "finger_width", "goal_from_gripper")
 
 
 def probe_targets(state: np.ndarray, environment_state: np.ndarray) -> dict[str, np.ndarray]:
     """The true state of dataset frames: ``observation.state[:, :3]`` gripper xyz, ``[:, 3:5]`` the two finger
-    joints (summed: the opening), ``observation.environment_state`` block xyz then goal xyz."""
+    joints (summed: the opening), ``observation.environment_state`` block xyz then goal xyz. ``goal_from_gripper``
+    (goal - gripper) is what a Reach policy that is given the gripper's position still needs from pixels; unlike
+    the goal, it varies within an episode, so it is estimated from every frame rather than one goal per episode.
+    """
     return {
         "gripper_pos": state[:, 0:3],
         "object_pos": environment_state[:, 0:3],
         "goal_pos": environment_state[:, 3:6],
         "finger_width": state[:, 3:5].sum(axis=1, keepdims=True),
+        "goal_from_gripper": environment_state[:, 3:6] - state[:, 0:3],
     }
 
 

@@ -62,13 +62,22 @@ class PretrainConfig:
 
 
 def run(cfg: PretrainConfig) -> Path:
+    import torch
+
     from lerobot_o2o.encoders.dataset import load_frames, open_dataset
     from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
 
     check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything
     dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
     frames = load_frames(dataset, cfg.curl.cameras, cfg.curl.image_size)
-    result = pretrain(cfg.curl, frames.stacked(cfg.curl.cameras), log_every=cfg.log_every, device=cfg.device)
+    actions = None if frames.action is None else torch.from_numpy(frames.action)
+    result = pretrain(
+        cfg.curl,
+        frames.stacked(cfg.curl.cameras),
+        log_every=cfg.log_every,
+        device=cfg.device,
+        actions=actions,
+    )
     data = {
         "source": frames.source,
         "repo_id": dataset.repo_id,
