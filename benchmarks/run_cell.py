@@ -2,9 +2,11 @@
 
     python benchmarks/run_cell.py --task reach --method o2o --seed 0 --obs state
     python benchmarks/run_cell.py --task pick_and_place --method ferm --seed 0 --obs pixels --online_steps 20000
+    python benchmarks/run_cell.py --task reach --method o2o --seed 0 --obs pixels --online_steps 16000 --extend
 
 Methods are configs/methods/*.json; a killed cell resumes from its checkpoint when the same command runs
-again. Any further ``--key=value`` goes to lerobot-o2o-train (e.g. ``--policy.device=cuda``).
+again; ``--extend`` continues a finished cell to a larger ``--online_steps``. Any further ``--key=value``
+goes to lerobot-o2o-train (e.g. ``--policy.device=cuda``).
 """
 
 import argparse
@@ -32,9 +34,14 @@ def main() -> None:
     parser.add_argument(
         "--online_steps", type=int, default=None, help="cut the budget (default: the config's)"
     )
+    parser.add_argument(
+        "--extend", action="store_true", help="continue a finished cell to the larger --online_steps"
+    )
     args, extra = parser.parse_known_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    out = run_cell(args.task, args.method, args.seed, args.obs, args.online_steps, extra_args=extra)
+    out = run_cell(
+        args.task, args.method, args.seed, args.obs, args.online_steps, extra_args=extra, extend=args.extend
+    )
     print(f"results: {out}")
 
 

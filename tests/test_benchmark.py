@@ -245,3 +245,14 @@ def test_a_cell_already_running_is_refused_with_its_lock_named(tmp_path):
     with pytest.raises(RuntimeError, match=r"already running .*seed0\.lock"):
         run_cell("reach", "o2o", 0, "state", results_root=tmp_path / "results", runs_root=tmp_path / "runs")
     assert lock.exists()  # someone else's lock is left alone
+
+
+def test_extending_a_cell_that_never_ran_is_refused_and_leaves_no_lock(tmp_path):
+    from lerobot_o2o.bench.cells import run_cell
+
+    runs = tmp_path / "runs"
+    with pytest.raises(ValueError, match="--extend continues a cell that has run"):
+        run_cell(
+            "reach", "o2o", 0, "state", 2000, results_root=tmp_path / "results", runs_root=runs, extend=True
+        )
+    assert not (runs / "reach" / "o2o_state" / "seed0.lock").exists()

@@ -229,6 +229,29 @@ def test_resume_with_a_changed_config_is_refused(tmp_path):
         train(cfg)
 
 
+def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    cfg = small_config(tmp_path / "run")
+    train(cfg)
+    cfg.online_steps, cfg.extend = 90, True
+    out = train(cfg)
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60, 90]  # the log goes on, nothing rerun
+    assert rows[-1]["update"] == 20 + 90 and rows[-1]["bc_weight"] == 0.0
+    assert json.loads((out / "train_config.json").read_text())["online_steps"] == 90
+    assert int(O2OTD3Policy.from_pretrained(out / "policy").num_updates) == 110
+    with np.load(out / "checkpoint" / "buffer.npz") as buffer:
+        assert int((~buffer["is_demo"]).sum()) == 90  # every online transition kept, the buffer grew
+
+    cfg.online_steps = 60
+    with pytest.raises(ValueError, match="has run 90 online steps already"):
+        train(cfg)
+    cfg.online_steps, cfg.batch_size = 120, 64
+    with pytest.raises(ValueError, match="the config changed \\(batch_size\\)"):
+        train(cfg)
+
+
 def test_existing_output_dir_needs_resume(tmp_path):
     from lerobot_o2o.rl.trainer import train
 

@@ -80,8 +80,11 @@ def run_cell(
     results_root: Path = ROOT / "benchmarks" / "results",
     runs_root: Path = ROOT / "outputs" / "benchmark",
     extra_args: list[str] | None = None,
+    extend: bool = False,
 ) -> Path:
-    """Run (or resume) one cell and copy its results into ``results_root``; returns the results folder."""
+    """Run (or resume) one cell and copy its results into ``results_root``; returns the results folder.
+
+    ``extend``: continue a finished cell to a larger ``online_steps`` (lerobot-o2o-train ``--extend``)."""
     cell = cell_name(method, obs)
     run_dir = Path(runs_root) / task / cell / f"seed{seed}"
     run_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -94,12 +97,16 @@ def run_cell(
             "(a killed run leaves the lock behind), delete the lock and run again"
         ) from None
     try:
-        return _run_locked(task, method, cell, seed, obs, online_steps, run_dir, results_root, extra_args)
+        return _run_locked(
+            task, method, cell, seed, obs, online_steps, run_dir, results_root, extra_args, extend
+        )
     finally:
         lock.unlink(missing_ok=True)
 
 
-def _run_locked(task, method, cell, seed, obs, online_steps, run_dir: Path, results_root, extra_args) -> Path:
+def _run_locked(
+    task, method, cell, seed, obs, online_steps, run_dir: Path, results_root, extra_args, extend
+) -> Path:
     import draccus
 
     from lerobot_o2o.rl.trainer import TrainConfig, train
@@ -110,11 +117,17 @@ def _run_locked(task, method, cell, seed, obs, online_steps, run_dir: Path, resu
     config["seed"] = seed
     config["output_dir"] = str(run_dir)
     resume = (run_dir / "checkpoint" / "trainer_state.pt").exists()
+    if extend and not (resume and online_steps):
+        raise ValueError(
+            f"--extend continues a cell that has run: {run_dir} has no checkpoint, or no --online_steps was "
+            "given (the new, larger budget)"
+        )
     if run_dir.exists() and not resume:
         shutil.rmtree(run_dir)  # started but killed before its first checkpoint: nothing to keep
     config_path = run_dir.parent / f"seed{seed}.config.json"  # beside the run (train() wants run_dir empty)
     config_path.write_text(json.dumps(config, indent=2))
-    args = [f"--config_path={config_path}", *(["--resume=true"] if resume else []), *(extra_args or [])]
+    flags = ["--extend=true"] if extend else ["--resume=true"] if resume else []
+    args = [f"--config_path={config_path}", *flags, *(extra_args or [])]
     cfg = draccus.parse(TrainConfig, args=args)
     log.info(
         "cell %s/%s/seed%d (%s) -> %s%s", task, cell, seed, obs, run_dir, " (resuming)" if resume else ""

@@ -9,7 +9,7 @@
 Evaluation (deterministic, fixed seeds) runs after the offline phase and every ``eval.every`` env steps; each
 row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step. ``checkpoint/`` holds everything
 needed to continue (policy, optimizer, buffer, schedule step, RNG states); ``--resume=true`` continues a
-killed run. The final policy is saved in LeRobot format under ``policy/`` (``from_pretrained``-loadable).
+killed run, ``--extend=true --online_steps=N`` a finished one to a larger budget. The final policy is saved in LeRobot format under ``policy/`` (``from_pretrained``-loadable).
 """
 
 from __future__ import annotations
@@ -80,6 +80,9 @@ class TrainConfig:
     checkpoint_every: int = 2000  # env steps between checkpoints (and at the end of the offline phase)
     output_dir: str = "outputs/train/o2o_reach"  # results, checkpoint, final policy
     resume: bool = False  # continue the run in output_dir from its checkpoint
+    # Continue a finished (or killed) run to a larger --online_steps: the budget is the one config change
+    # allowed, the replay buffer grows to fit, the schedule and the eval log go on. Implies --resume.
+    extend: bool = False
     init_from: str | None = None  # start from a lerobot-train checkpoint (pretrained_model folder)
     log_every: int = 500  # updates between training-metric log lines
     # torch intra-op threads. 1 by default: the renderer shares the two cores, and with one other CPU-bound
@@ -279,6 +282,7 @@ class Trainer:
         from tqdm import tqdm
 
         cfg, pcfg = self.cfg, self.policy.config
+        first_step = self.env_steps  # > 0 after a resume: throughput counts this process's steps only
         obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
         current, batch = self._insert_frame(obs)
         start, updates_time = time.perf_counter(), 0.0
@@ -305,10 +309,12 @@ class Trainer:
                     bar.set_postfix(success=f"{row['success']:.0%}", sps=f"{bar.n / max(elapsed, 1e-9):.0f}")
                 if self.env_steps % cfg.checkpoint_every == 0:
                     self.save_checkpoint()
-        self.throughput = {
-            "online_env_steps_per_s": cfg.online_steps / max(time.perf_counter() - start, 1e-9),
-            "updates_per_s": cfg.online_steps * cfg.updates_per_step / max(updates_time, 1e-9),
-        }
+        steps = cfg.online_steps - first_step
+        if steps > 0:
+            self.throughput = {
+                "online_env_steps_per_s": steps / max(time.perf_counter() - start, 1e-9),
+                "updates_per_s": steps * cfg.updates_per_step / max(updates_time, 1e-9),
+            }
 
     def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
         """Store an env observation as a frame; returns its id and its LeRobot batch (the policy acts on it)."""
@@ -377,7 +383,18 @@ class Trainer:
         ckpt = self.out / "checkpoint"
         state = torch.load(ckpt / "trainer_state.pt", weights_only=False)
         saved, now = state["config"], resolved_config(self.cfg)
-        changed = sorted(k for k in set(saved) | set(now) if k != "resume" and saved.get(k) != now.get(k))
+        ignored = {"resume", "extend"}
+        changed = sorted(k for k in set(saved) | set(now) if k not in ignored and saved.get(k) != now.get(k))
+        if self.cfg.extend and "online_steps" in changed:
+            if self.cfg.online_steps <= state["env_steps"]:
+                raise ValueError(
+                    f"--extend grows the budget: {self.out} has run {state['env_steps']} online steps "
+                    f"already, so pass --online_steps above that (got {self.cfg.online_steps})"
+                )
+            changed.remove("online_steps")
+            log.info(
+                "extending %s: %d -> %d online steps", self.out, saved["online_steps"], self.cfg.online_steps
+            )
         if changed:
             raise ValueError(
                 f"cannot resume {self.out}: the config changed ({', '.join(changed)}); "
@@ -443,6 +460,7 @@ class Trainer:
 
 def train(cfg: TrainConfig) -> Path:
     out = Path(cfg.output_dir)
+    cfg.resume = cfg.resume or cfg.extend
     if out.exists() and any(out.iterdir()) and not cfg.resume:
         raise FileExistsError(
             f"output_dir {out} already exists: pass --resume=true to continue it, or a new --output_dir"
