@@ -489,3 +489,17 @@ def test_online_episodes_end_at_fetchs_time_limit(smoke_run):
         starts = buffer["obs_idx"][online][1:] != buffer["next_idx"][online][:-1]
     assert frames == demo_frames + 1 + 60 + 1
     assert np.flatnonzero(starts).tolist() == [49]  # the 51st online transition starts a new episode
+
+
+def test_a_checkpoint_from_before_an_encoder_field_existed_compares_equal():
+    from dataclasses import asdict
+
+    from lerobot_o2o.encoders import CurlConfig
+    from lerobot_o2o.rl.trainer import _current_defaults
+
+    today = {"seed": 0, "policy": {"encoder_config": asdict(CurlConfig())}}
+    older = {"seed": 0, "policy": {"encoder_config": asdict(CurlConfig())}}
+    del older["policy"]["encoder_config"]["readout"], older["policy"]["encoder_config"]["action_weight"]
+    assert _current_defaults(older) == _current_defaults(today) == today
+    state_mode = {"seed": 0, "policy": {"encoder_config": None}}
+    assert _current_defaults(state_mode) == state_mode

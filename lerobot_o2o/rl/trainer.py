@@ -382,7 +382,7 @@ class Trainer:
     def load_checkpoint(self) -> None:
         ckpt = self.out / "checkpoint"
         state = torch.load(ckpt / "trainer_state.pt", weights_only=False)
-        saved, now = state["config"], resolved_config(self.cfg)
+        saved, now = _current_defaults(state["config"]), _current_defaults(resolved_config(self.cfg))
         ignored = {"resume", "extend"}
         changed = sorted(k for k in set(saved) | set(now) if k not in ignored and saved.get(k) != now.get(k))
         if self.cfg.extend and "online_steps" in changed:
@@ -456,6 +456,18 @@ class Trainer:
     def close(self) -> None:
         self.env.close()
         self.eval_env.close()
+
+
+def _current_defaults(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` with its encoder config completed by today's ``CurlConfig`` defaults, so a checkpoint
+    written before an encoder field existed still resumes (the field was, in effect, at its default)."""
+    encoder = config.get("policy", {}).get("encoder_config")
+    if encoder is None:
+        return config
+    from lerobot_o2o.encoders import CurlConfig
+
+    full = asdict(CurlConfig.from_dict(encoder))
+    return {**config, "policy": {**config["policy"], "encoder_config": full}}
 
 
 def train(cfg: TrainConfig) -> Path:
