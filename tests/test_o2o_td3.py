@@ -491,15 +491,18 @@ def test_online_episodes_end_at_fetchs_time_limit(smoke_run):
     assert np.flatnonzero(starts).tolist() == [49]  # the 51st online transition starts a new episode
 
 
-def test_a_checkpoint_from_before_an_encoder_field_existed_compares_equal():
+def test_a_checkpoint_from_before_a_field_existed_compares_equal():
     from dataclasses import asdict
 
     from lerobot_o2o.encoders import CurlConfig
-    from lerobot_o2o.rl.trainer import _current_defaults
+    from lerobot_o2o.rl.trainer import TrainConfig, _current_defaults, resolved_config
 
-    today = {"seed": 0, "policy": {"encoder_config": asdict(CurlConfig())}}
-    older = {"seed": 0, "policy": {"encoder_config": asdict(CurlConfig())}}
+    defaults = resolved_config(TrainConfig())
+    today = {**defaults, "policy": {**defaults["policy"], "encoder_config": asdict(CurlConfig())}}
+    older = json.loads(json.dumps(today))
+    del older["extend"], older["policy"]["privileged_environment_state"]
     del older["policy"]["encoder_config"]["readout"], older["policy"]["encoder_config"]["action_weight"]
-    assert _current_defaults(older) == _current_defaults(today) == today
-    state_mode = {"seed": 0, "policy": {"encoder_config": None}}
-    assert _current_defaults(state_mode) == state_mode
+    assert _current_defaults(older, defaults) == _current_defaults(today, defaults) == today
+    changed = json.loads(json.dumps(today))
+    changed["policy"]["alpha"] = 0.5  # a real change still shows
+    assert _current_defaults(changed, defaults)["policy"]["alpha"] == 0.5

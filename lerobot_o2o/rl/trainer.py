@@ -382,7 +382,9 @@ class Trainer:
     def load_checkpoint(self) -> None:
         ckpt = self.out / "checkpoint"
         state = torch.load(ckpt / "trainer_state.pt", weights_only=False)
-        saved, now = _current_defaults(state["config"]), _current_defaults(resolved_config(self.cfg))
+        defaults = resolved_config(TrainConfig(policy=type(self.cfg.policy)()))
+        saved = _current_defaults(state["config"], defaults)
+        now = _current_defaults(resolved_config(self.cfg), defaults)
         ignored = {"resume", "extend"}
         changed = sorted(k for k in set(saved) | set(now) if k not in ignored and saved.get(k) != now.get(k))
         if self.cfg.extend and "online_steps" in changed:
@@ -458,16 +460,24 @@ class Trainer:
         self.eval_env.close()
 
 
-def _current_defaults(config: dict[str, Any]) -> dict[str, Any]:
-    """``config`` with its encoder config completed by today's ``CurlConfig`` defaults, so a checkpoint
-    written before an encoder field existed still resumes (the field was, in effect, at its default)."""
-    encoder = config.get("policy", {}).get("encoder_config")
-    if encoder is None:
-        return config
-    from lerobot_o2o.encoders import CurlConfig
+def _current_defaults(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    """``config`` completed with today's defaults, so a checkpoint written before a field existed still
+    resumes (the field was, in effect, at its default): keys missing from it (at any depth) are taken from
+    ``defaults`` (a default config), and its encoder config is completed by today's ``CurlConfig``."""
+    out = {k: v for k, v in defaults.items() if k not in config}
+    for key, value in config.items():
+        default = defaults.get(key)
+        out[key] = (
+            _current_defaults(value, default)
+            if isinstance(value, dict) and isinstance(default, dict)
+            else value
+        )
+    encoder = out.get("policy", {}).get("encoder_config")
+    if encoder is not None:
+        from lerobot_o2o.encoders import CurlConfig
 
-    full = asdict(CurlConfig.from_dict(encoder))
-    return {**config, "policy": {**config["policy"], "encoder_config": full}}
+        out["policy"] = {**out["policy"], "encoder_config": asdict(CurlConfig.from_dict(encoder))}
+    return out
 
 
 def train(cfg: TrainConfig) -> Path:
