@@ -240,6 +240,7 @@ def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tm
     assert [r["env_step"] for r in rows] == [0, 30, 60, 90]  # the log goes on, nothing rerun
     assert rows[-1]["update"] == 20 + 90 and rows[-1]["bc_weight"] == 0.0
     assert json.loads((out / "train_config.json").read_text())["online_steps"] == 90
+    assert json.loads((out / "summary.json").read_text())["started_at_env_step"] == 60
     assert int(O2OTD3Policy.from_pretrained(out / "policy").num_updates) == 110
     with np.load(out / "checkpoint" / "buffer.npz") as buffer:
         assert int((~buffer["is_demo"]).sum()) == 90  # every online transition kept, the buffer grew

@@ -498,7 +498,7 @@ def train(cfg: TrainConfig) -> Path:
         trainer.load_checkpoint()
     else:
         trainer.load_demos()
-    start = time.perf_counter()
+    start, started_at = time.perf_counter(), trainer.env_steps  # > 0 when resumed or extended
     trainer.run_offline()
     if trainer.env_steps == 0 and not any(r["env_step"] == 0 for r in trainer.eval_rows):
         trainer.evaluate()  # the end of the offline phase: must keep what the demos teach
@@ -510,7 +510,8 @@ def train(cfg: TrainConfig) -> Path:
     summary = {
         "final_success": trainer.eval_rows[-1]["success"],
         "offline_end_success": next(r["success"] for r in trainer.eval_rows if r["env_step"] == 0),
-        "seconds": time.perf_counter() - start,
+        "seconds": time.perf_counter() - start,  # this process's wall time, from env step started_at
+        "started_at_env_step": started_at,
         **getattr(trainer, "throughput", {}),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
