@@ -126,6 +126,7 @@ def main() -> None:
             tqdm.write(f"update {update}: loss {loss.item():.3f}, held-out RMSE cm {_cm(rmse)}")
     rmse = held_out_rmse_cm()
     spread = y_test.std(0).numpy() * 100
+    results = json.loads(out.read_text()) if out.is_file() else {}  # again: another cell may have finished
     results[key] = {
         "cameras": args.cameras,
         "fit": args.fit,
