@@ -170,6 +170,7 @@ def test_keypoint_encoder_has_its_readout_and_reloads_with_identical_features(fr
     encoder = result.model.query_encoder
     assert encoder.spatial_softmax is not None and encoder.fc.in_features == 2 * 6
     folder = write_output(result, tmp_path / "keypoints", data={"source": "synthetic"})
+    assert "6 spatial-softmax keypoints, Linear + LayerNorm" in (folder / "README.md").read_text()
     loaded = FrozenEncoder.from_pretrained(folder)
     with torch.no_grad():
         expected = encoder(center_crop(frames.stacked(CAMERAS)[:4], CROP))

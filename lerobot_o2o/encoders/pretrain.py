@@ -250,12 +250,13 @@ def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
         if "action_mse" in final
         else ""
     )
+    readout = f"{cfg.num_keypoints} spatial-softmax keypoints, " if cfg.readout == "spatial_softmax" else ""
     tags = "\n".join(f"- {t}" for t in ["lerobot-o2o", "curl", "contrastive", "fetch", "robotics"])
     return (
         f"---\nlicense: apache-2.0\nlibrary_name: lerobot-o2o\ntags:\n{tags}\n---\n\n"
         "# CURL encoder (lerobot-o2o)\n\n"
         f"A FERM/CURL pixel encoder ({cfg.num_layers} conv layers 3x3x{cfg.num_filters}, strides 2,1,1,..., "
-        f"Linear + LayerNorm) mapping the views {', '.join(cfg.cameras)} ({cfg.views} into one CNN, "
+        f"{readout}Linear + LayerNorm) mapping the views {', '.join(cfg.cameras)} ({cfg.views} into one CNN, "
         f"{cfg.crop_size}x{cfg.crop_size} crops of {cfg.image_size}x{cfg.image_size} images) to a "
         f"{cfg.feature_dim}-d state, pretrained with CURL's contrastive objective.\n\n"
         f"- data: {data.get('source', '?')}: {data.get('episodes', '?')} episodes, {result.num_frames} frames\n"
