@@ -9,7 +9,8 @@
 Evaluation (deterministic, fixed seeds) runs after the offline phase and every ``eval.every`` env steps; each
 row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step. ``checkpoint/`` holds everything
 needed to continue (policy, optimizer, buffer, schedule step, RNG states); ``--resume=true`` continues a
-killed run, ``--extend=true --online_steps=N`` a finished one to a larger budget. The final policy is saved in LeRobot format under ``policy/`` (``from_pretrained``-loadable).
+killed run, ``--extend=true --online_steps=N`` a finished one to a larger budget. The final policy is saved
+in LeRobot format under ``policy/`` (``from_pretrained``-loadable).
 """
 
 from __future__ import annotations
@@ -464,19 +465,21 @@ def _current_defaults(config: dict[str, Any], defaults: dict[str, Any]) -> dict[
     """``config`` completed with today's defaults, so a checkpoint written before a field existed still
     resumes (the field was, in effect, at its default): keys missing from it (at any depth) are taken from
     ``defaults`` (a default config), and its encoder config is completed by today's ``CurlConfig``."""
-    out = {k: v for k, v in defaults.items() if k not in config}
-    for key, value in config.items():
-        default = defaults.get(key)
-        out[key] = (
-            _current_defaults(value, default)
-            if isinstance(value, dict) and isinstance(default, dict)
-            else value
-        )
+    out = _fill_missing(config, defaults)
     encoder = out.get("policy", {}).get("encoder_config")
     if encoder is not None:
         from lerobot_o2o.encoders import CurlConfig
 
         out["policy"] = {**out["policy"], "encoder_config": asdict(CurlConfig.from_dict(encoder))}
+    return out
+
+
+def _fill_missing(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in defaults.items() if k not in config}
+    for key, value in config.items():
+        default = defaults.get(key)
+        both_dicts = isinstance(value, dict) and isinstance(default, dict)
+        out[key] = _fill_missing(value, default) if both_dicts else value
     return out
 
 
