@@ -261,7 +261,15 @@ def _plot_cells(ax, cells: list[Cell]) -> None:
             ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.15)
     ax.set(xlabel="online env steps", ylabel="success % (final step)", ylim=(-5, 105))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6.5, loc="best")
+    _legend(ax, len(cells))
+
+
+def _legend(ax, entries: int) -> None:
+    """Inside the axes for a few curves; beside them for many (inside, it covered curves)."""
+    if entries > 5:
+        ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    else:
+        ax.legend(fontsize=6.5, loc="best")
 
 
 def _transition_steps(cell: Cell) -> int:
@@ -300,7 +308,7 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
             o2o = next((c for c in group if c.method == "o2o"), None)
             if o2o is not None and _transition_steps(o2o):
                 ax.axvspan(0, _transition_steps(o2o), color="grey", alpha=0.12, label="O2O transition")
-                ax.legend(fontsize=6.5, loc="best")
+                _legend(ax, len(group) + 1)
             ax.set_title(f"Reach ({mode}): offline-to-online ablation", fontsize=9)
         fig.tight_layout()
         written.append(_save(fig, out / "ablation_reach.png"))
@@ -332,7 +340,7 @@ def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     tmp = path.with_name(f".{path.name}.partial.png")
-    fig.savefig(tmp, dpi=120)
+    fig.savefig(tmp, dpi=120, bbox_inches="tight")  # keeps a legend placed beside the axes
     plt.close(fig)
     tmp.replace(path)
     return path
