@@ -193,7 +193,6 @@ def test_every_state_method_runs_a_few_hundred_steps_end_to_end_and_aggregates(t
     assert len(main_rows) == len(handover_rows) == len(state_methods)
 
 
-@pytest.mark.slow
 def run_tiny_pixel_cell(tmp_path, method, cameras=("global", "wrist", "goal")):
     """A 20-step Reach pixel cell of ``method`` on a tiny random-init encoder; returns its saved policy."""
     from lerobot_o2o.bench.cells import run_cell
@@ -225,11 +224,13 @@ def run_tiny_pixel_cell(tmp_path, method, cameras=("global", "wrist", "goal")):
     return O2OTD3Policy.from_pretrained(tmp_path / "runs" / "reach" / method / "seed0" / "policy")
 
 
+@pytest.mark.slow
 def test_the_no_gsi_ablation_trains_on_its_encoders_two_views(tmp_path):
     policy = run_tiny_pixel_cell(tmp_path, "o2o_no_gsi", cameras=("global", "wrist"))
     assert policy.config.camera_keys == ["observation.images.global", "observation.images.wrist"]
 
 
+@pytest.mark.slow
 def test_the_privileged_goal_diagnostic_feeds_the_true_goal_beside_the_features(tmp_path):
     policy = run_tiny_pixel_cell(tmp_path, "o2o_privileged_goal")
     assert policy.config.state_keys == ["observation.state", "observation.environment_state"]
