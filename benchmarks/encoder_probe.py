@@ -48,6 +48,7 @@ from lerobot_o2o.encoders.augment import center_crop, random_crop
 from lerobot_o2o.encoders.dataset import Frames, load_frames
 from lerobot_o2o.encoders.pretrain import METRICS_NAME, pretrain, write_output
 from lerobot_o2o.encoders.probe import TARGETS, linear_probe, probe_targets
+from lerobot_o2o.utils.io import write_json
 
 CAMERA_SETS = {"gsi": ["global", "wrist", "goal"], "no_goal": ["global", "wrist"]}
 ENCODERS = ("expert", "non_expert", "random")
@@ -349,10 +350,7 @@ def main() -> None:
     results.setdefault("cells", {})
 
     def save() -> None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(results, indent=2) + "\n")
-        tmp.replace(out)  # atomic: an interrupted run never leaves a half-written file
+        write_json(out, results)  # atomic: an interrupted run never leaves a half-written file
 
     if "gsi_per_view" not in results.get("throughput", {}) or args.force or args.redo_throughput:
         results["throughput"] = {name: throughput(cams) for name, cams in CAMERA_SETS.items()}

@@ -41,9 +41,11 @@ def load(roots: list[str], cameras: list[str]):
 
 
 def targets(frames) -> np.ndarray:
-    """(N, 6): goal - gripper xyz, then goal xyz (metres)."""
-    goal, gripper = frames.environment_state[:, 3:6], frames.state[:, 0:3]
-    return np.concatenate([goal - gripper, goal], axis=1).astype(np.float32)
+    """(N, 6): goal - gripper xyz, then goal xyz (metres), as the linear probe defines them."""
+    from lerobot_o2o.encoders.probe import probe_targets
+
+    t = probe_targets(frames.state, frames.environment_state)
+    return np.concatenate([t["goal_from_gripper"], t["goal_pos"]], axis=1).astype(np.float32)
 
 
 def _cm(values: np.ndarray) -> str:
@@ -61,6 +63,7 @@ def main() -> None:
     from lerobot_o2o.encoders import CurlConfig
     from lerobot_o2o.encoders.augment import center_crop, random_crop
     from lerobot_o2o.encoders.model import PixelEncoder
+    from lerobot_o2o.utils.io import write_json
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fit", nargs="*", default=[
@@ -143,10 +146,7 @@ def main() -> None:
         "heldout_std_cm": _rounded(spread),
         "history": history,
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(results, indent=2) + "\n")
-    tmp.replace(out)
+    write_json(out, results)
     print(f"{key}: held-out RMSE (cm) {_cm(rmse)} vs spread {_cm(spread)} -> {out}")
 
 
