@@ -95,15 +95,45 @@ class PixelEncoder(nn.Module):
         self.apply(_orthogonal_init)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
+        return self.head(x, first_layer=0)
+
+    def trunk(self, x: torch.Tensor, layers: int | None = None) -> torch.Tensor:
+        """The first ``layers`` convs (default: all): ``(B, 3V, S, S)`` -> maps ``(B, C', S', S')``, ``C'`` the
+        views' channels side by side (``V * num_filters`` per view).
+
+        No padding and one stride-2 layer (the first), so the trunk is shift-equivariant in steps of 2 px:
+        the maps of a crop at offset ``(2i, 2j)`` are the whole image's maps cropped at ``(i, j)``. RL can
+        store one map per frame and crop it instead of re-running the frozen convs on every update."""
+        x = self._as_float(x)
         batch = x.shape[0]
         if self.per_view:
-            x = x.reshape(batch * self.num_views, 3, *x.shape[-2:])
-        for conv in self.convs:
+            x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
+        for conv in self.convs[: len(self.convs) if layers is None else layers]:
+            x = torch.relu(conv(x))
+        return x.reshape(batch, -1, *x.shape[-2:])
+
+    def head(self, maps: torch.Tensor, first_layer: int | None = None) -> torch.Tensor:
+        """The convs from ``first_layer`` on (default: none left), then the readout: ``(B, C', S', S')`` ->
+        ``(B, feature_dim)``. ``head(x, first_layer=0)`` is the whole encoder."""
+        x = self._as_float(maps)
+        batch = x.shape[0]
+        if self.per_view:
+            x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
+        for conv in self.convs[len(self.convs) if first_layer is None else first_layer :]:
             x = torch.relu(conv(x))
         if self.spatial_softmax is not None:
             x = self.spatial_softmax(x)
         return self.ln(self.fc(x.reshape(batch, -1)))
+
+    def head_modules(self, first_layer: int | None = None) -> list[nn.Module]:
+        """What :meth:`head` runs from ``first_layer``: the convs left, the readout, Linear and LayerNorm."""
+        start = len(self.convs) if first_layer is None else first_layer
+        readout = [m for m in (self.spatial_softmax, self.fc, self.ln) if m is not None]
+        return [*self.convs[start:], *readout]
+
+    @staticmethod
+    def _as_float(x: torch.Tensor) -> torch.Tensor:
+        return x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
 
 
 class CurlModel(nn.Module):
@@ -180,8 +210,7 @@ class CameraEncoder(nn.Module):
         random_crop: bool = False,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        device = next(self.encoder.parameters()).device
-        stacked = stack_views(images, self.config.cameras, self.config.image_size).to(device)
+        stacked = stack_views(images, self.config.cameras, self.config.image_size).to(self._device)
         return self.encode_stacked(stacked, random_crop=random_crop, generator=generator)
 
     def encode_stacked(
@@ -196,3 +225,43 @@ class CameraEncoder(nn.Module):
         else:
             crops = augment.center_crop(flat, size)
         return self.encoder(crops).reshape(*lead, self.config.feature_dim)
+
+    # -- frames stored once, cropped per sample (fine-tuning through the critic, rl/buffer.py) ------------
+    def maps(self, stacked: torch.Tensor, layers: int) -> torch.Tensor:
+        """Whole, uncropped stacked views ``(..., 3V, H, W)`` through the first ``layers`` convs (the frozen ones
+        when fine-tuning the rest): ``(..., C', M, M)`` maps, or the uint8 views themselves for ``layers=0``.
+
+        A crop of these (:meth:`encode_maps`) gives exactly the maps of the image crop at twice the offset
+        (:meth:`PixelEncoder.trunk`), so frozen convs run once per frame instead of once per update."""
+        if layers == 0:
+            return stacked
+        lead = stacked.shape[:-3]
+        maps = self.encoder.trunk(stacked.reshape(-1, *stacked.shape[-3:]).to(self._device), layers)
+        return maps.reshape(*lead, *maps.shape[-3:])
+
+    def encode_maps(
+        self,
+        maps: torch.Tensor,
+        layers: int,
+        random_crop: bool = False,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """:meth:`maps` output -> features: a crop of the maps, the convs after ``layers``, the readout. The
+        centre crop equals :meth:`forward`'s; a random crop is an image crop at an even offset (the
+        ``max_shift`` halved) once ``layers >= 1``."""
+        lead = maps.shape[:-3]
+        flat = maps.reshape(-1, *maps.shape[-3:]).to(self._device)
+        margin = (self.config.image_size - self.config.crop_size) // (2 if layers else 1)
+        size, shift = flat.shape[-1] - margin, self.config.max_shift
+        if layers and shift is not None:
+            shift //= 2
+        flat = (
+            augment.random_crop(flat, size, generator, shift)
+            if random_crop
+            else augment.center_crop(flat, size)
+        )
+        return self.encoder.head(flat, first_layer=layers).reshape(*lead, self.config.feature_dim)
+
+    @property
+    def _device(self) -> torch.device:
+        return next(self.encoder.parameters()).device
