@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from lerobot_o2o.rl.buffer import ReplayBuffer
 
@@ -86,3 +87,28 @@ def test_n_step_stops_at_a_terminal():
         prev = nxt
     reward, last, _ = buf._n_step(np.array([0]), n=3, gamma=1.0)
     assert reward.tolist() == [-2.0] and last.tolist() == [1]
+
+
+def test_stored_encoder_inputs_follow_their_frames_and_must_match_on_resume():
+    buf = ReplayBuffer(
+        capacity=4, num_crops=1, feature_dim=0, state_dim=1, action_dim=4, frame_shape=(2, 3, 3)
+    )
+    prev = buf.add_frame(np.zeros((1, 0)), np.zeros(1), np.zeros((2, 3, 3)))
+    for i in range(4):
+        nxt = buf.add_frame(np.zeros((1, 0)), np.full(1, i + 1), np.full((2, 3, 3), i + 1))
+        buf.add_transition(prev, np.zeros(4), -1.0, nxt, False)
+        prev = nxt
+    b = buf.sample(64, np.random.default_rng(0))
+    assert b.obs_frames.dtype == torch.float16 and b.obs_frames.shape == (64, 2, 3, 3)
+    assert (b.obs_frames[:, 0, 0, 0] == b.obs[:, 0]).all()  # the frame's state column is its number
+    assert (b.next_frames[:, 0, 0, 0] == b.obs[:, 0] + 1).all()
+    with pytest.raises(ValueError, match="exactly when the buffer was built with a frame_shape"):
+        buf.add_frame(np.zeros((1, 0)), np.zeros(1))
+    frozen = ReplayBuffer(capacity=4, num_crops=1, feature_dim=0, state_dim=1, action_dim=4)
+    with pytest.raises(ValueError, match="encoder inputs"):
+        frozen.load_state_dict(buf.state_dict())
+    again = ReplayBuffer(
+        capacity=4, num_crops=1, feature_dim=0, state_dim=1, action_dim=4, frame_shape=(2, 3, 3)
+    )
+    again.load_state_dict(buf.state_dict())
+    assert (again.frames[:5] == buf.frames[:5]).all()

@@ -26,7 +26,14 @@ METHODS_DIR = ROOT / "configs" / "methods"
 TASK_CONFIGS = ROOT / "configs" / "o2o"
 RESULT_FILES = ("eval.csv", "eval.jsonl", "train_config.json", "summary.json", "learning_curve.png")
 # The policy fields a method that switches policy type keeps from the task config.
-SHARED_POLICY_FIELDS = ("encoder_path", "device", "use_agent_pos", "finetune_encoder")
+SHARED_POLICY_FIELDS = (
+    "encoder_path",
+    "device",
+    "use_agent_pos",
+    "finetune_encoder",
+    "frozen_conv_layers",
+    "encoder_tau",
+)
 
 
 def methods() -> list[str]:

@@ -4,19 +4,24 @@ the normalised robot state, or the normalised states alone in the state-observat
 ``FeaturePolicyConfig`` holds the observation fields and checks; ``FeaturePolicy`` builds the encoder and
 turns a LeRobot batch into the ``(..., obs_dim)`` feature vector that actor and critics read. The replay
 buffer, trainer and evaluation (``lerobot_o2o.rl``) only talk to this interface, so O2O-TD3 and FERM-SAC
-share them.
+share them. With ``finetune_encoder`` the critic's loss also trains the encoder (FERM): the buffer then keeps
+the encoder's input (``replay_frames``) and each update encodes it (``replay_observations``).
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
+
+if TYPE_CHECKING:
+    from lerobot_o2o.rl.buffer import Batch
 
 STATE_KEYS = ("observation.state", "observation.environment_state")
 
@@ -29,8 +34,19 @@ class FeaturePolicyConfig(PreTrainedConfig):
     # The encoder's architecture (its CurlConfig), filled in from encoder_path when the policy is first
     # built and saved with it, so a saved policy reloads without the encoder folder.
     encoder_config: dict[str, Any] | None = None
-    # Fine-tune the CNN with the RL losses (GPU only in practice: ~0.65 s/update on 2 CPU cores).
+    # Fine-tune the encoder with the critic's TD loss, as FERM/CURL/DrQ do: the actor reads detached
+    # features, the TD targets read an EMA copy of the encoder (encoder_tau).
     finetune_encoder: bool = False
+    # Fine-tuning leaves the first this many conv layers as pretrained (0: the whole CNN learns, FERM).
+    # lerobot-o2o-train's buffer stores each frame once as what those frozen layers output over the whole
+    # image (the uint8 views for 0) and crops it per sample — the convs are shift-equivariant in 2-px steps,
+    # so that equals encoding a random crop — and each update runs only the layers that learn. Per update
+    # on 2 CPU cores (batch 256, keypoint readout): 1.0 s with all 4 frozen (only the readout learns) to
+    # 3.8 s with none (benchmarks/throughput.py --part finetune): a GPU job either way.
+    frozen_conv_layers: int = 0
+    # EMA rate of the target encoder behind the TD targets (CURL/FERM's encoder_tau), updated with the
+    # critic targets.
+    encoder_tau: float = 0.05
     # Feed the robot's proprioception (observation.state) beside the encoder features in pixel mode.
     use_agent_pos: bool = True
     # Diagnostic, never a result of the method: in pixel mode also feed the true block and goal xyz
@@ -76,6 +92,13 @@ class FeaturePolicyConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> None:
         return None
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.frozen_conv_layers < 0:
+            raise ValueError(f"frozen_conv_layers={self.frozen_conv_layers} must be >= 0")
+        if not 0.0 <= self.encoder_tau <= 1.0:
+            raise ValueError(f"encoder_tau={self.encoder_tau} must be in [0, 1]")
 
     def validate_features(self) -> None:
         if self.action_feature is None or tuple(self.action_feature.shape) != (4,):
@@ -159,6 +182,10 @@ class FeaturePolicy(PreTrainedPolicy):
         config.validate_features()
         self.config = config
         self.encoder = self._make_encoder() if config.uses_pixels else None
+        # Fine-tuning: the TD targets read an EMA copy of the encoder (saved with the policy).
+        self.encoder_target = None
+        if self.encoder is not None and config.finetune_encoder:
+            self.encoder_target = copy.deepcopy(self.encoder).requires_grad_(False)
         feature_dim = self.encoder.feature_dim if self.encoder is not None else 0
         self.obs_dim = feature_dim + sum(config.input_features[k].shape[0] for k in config.state_keys)
         self.action_dim = config.action_feature.shape[0]
@@ -172,30 +199,91 @@ class FeaturePolicy(PreTrainedPolicy):
         if self.config.encoder_config is None:  # a fresh policy: the pretrained weights
             frozen = FrozenEncoder.from_pretrained(self.config.encoder_path, cameras=cameras)
             self.config.encoder_config = dict(vars(frozen.config))
-            encoder = frozen.module(trainable=self.config.finetune_encoder)
+            encoder = frozen.module(trainable=False)
         else:  # reloaded: the architecture from the config, the weights from the policy's own checkpoint
             curl = CurlConfig(**self.config.encoder_config)
             if list(curl.cameras) != cameras:
                 raise ValueError(
                     f"the policy's encoder reads cameras {curl.cameras}, its inputs have {cameras}"
                 )
-            encoder = CameraEncoder(curl).train(self.config.finetune_encoder)
-            encoder.requires_grad_(self.config.finetune_encoder)
-        return encoder
+            encoder = CameraEncoder(curl).requires_grad_(False)
+        if self.config.finetune_encoder:
+            frozen_layers = self.config.frozen_conv_layers
+            if frozen_layers > encoder.config.num_layers:
+                raise ValueError(
+                    f"frozen_conv_layers={frozen_layers}, but the encoder has {encoder.config.num_layers} "
+                    f"conv layers: use 0..{encoder.config.num_layers}"
+                )
+            if frozen_layers and (encoder.config.image_size - encoder.config.crop_size) % 2:
+                raise ValueError(
+                    f"frozen_conv_layers needs an even image_size - crop_size (the stored maps are cropped "
+                    f"in 2-px steps), the encoder has {encoder.config.image_size} -> {encoder.config.crop_size}"
+                )
+            for module in encoder.encoder.head_modules(first_layer=frozen_layers):
+                module.requires_grad_(True)
+        return encoder.train(self.config.finetune_encoder)
 
-    def observation_features(self, batch: dict[str, Tensor], random_crop: bool = False) -> Tensor:
-        """The actor's and critics' input ``(..., obs_dim)``: encoder features then normalised states."""
+    def observation_features(
+        self, batch: dict[str, Tensor], random_crop: bool = False, target: bool = False
+    ) -> Tensor:
+        """The actor's and critics' input ``(..., obs_dim)``: encoder features then normalised states.
+        ``target``: through the target encoder (fine-tuning's TD targets; the encoder itself otherwise)."""
         parts = []
         if self.encoder is not None:
             images = {k: batch[k] for k in self.config.camera_keys}
-            if self.config.finetune_encoder:
-                parts.append(self.encoder(images, random_crop=random_crop))
-            else:
-                with torch.no_grad():
-                    parts.append(self.encoder(images, random_crop=random_crop))
+            encoder = self.encoder_target if target and self.encoder_target is not None else self.encoder
+            with torch.set_grad_enabled(torch.is_grad_enabled() and self.config.finetune_encoder):
+                parts.append(encoder(images, random_crop=random_crop))
+        return torch.cat([*parts, self.states(batch)], dim=-1)
+
+    def states(self, batch: dict[str, Tensor]) -> Tensor:
+        """The normalised low-dimensional inputs, clipped (``state_clip``), side by side ``(..., S)``."""
         clip = self.config.state_clip
-        parts += [batch[k].clamp(-clip, clip) if clip else batch[k] for k in self.config.state_keys]
-        return torch.cat(parts, dim=-1)
+        parts = [batch[k].clamp(-clip, clip) if clip else batch[k] for k in self.config.state_keys]
+        if parts:
+            return torch.cat(parts, dim=-1)
+        images = batch[self.config.camera_keys[0]]  # no state inputs: an empty (..., 0)
+        return images.new_zeros(*images.shape[:-3], 0, dtype=torch.float32)
+
+    # -- what lerobot-o2o-train's replay buffer stores per frame --------------------------------------
+    @property
+    def stores_encoder_input(self) -> bool:
+        """Fine-tuning: the buffer keeps each frame's input to the layers that learn (:meth:`replay_frames`)
+        and every update encodes it; otherwise it keeps features of a few crops through the frozen encoder."""
+        return self.encoder is not None and self.config.finetune_encoder
+
+    @torch.no_grad()
+    def replay_frames(self, batch: dict[str, Tensor]) -> Tensor:
+        """``(N, ...)`` what fine-tuning stores per frame: the frozen convs' maps over the whole image (float16)
+        or, with no frozen conv, the stacked uint8 views."""
+        from lerobot_o2o.encoders.views import stack_views
+
+        curl = self.encoder.config
+        stacked = stack_views({k: batch[k] for k in self.config.camera_keys}, curl.cameras, curl.image_size)
+        layers = self.config.frozen_conv_layers
+        return self.encoder.maps(stacked, layers).half() if layers else stacked
+
+    def replay_features(self, frames: Tensor, states: Tensor, target: bool = False) -> Tensor:
+        """Stored frames (:meth:`replay_frames`) and states -> ``(B, obs_dim)`` features through a random crop
+        and the learning layers, with gradient (or through the target encoder, without)."""
+        encoder = self.encoder_target if target else self.encoder
+        with torch.set_grad_enabled(torch.is_grad_enabled() and not target):
+            encoded = encoder.encode_maps(frames, self.config.frozen_conv_layers, random_crop=True)
+        return torch.cat([encoded, states], dim=-1)
+
+    def replay_observations(self, b: Batch) -> tuple[Tensor, Tensor]:
+        """A replay batch's (obs, next_obs) features: stored as features already, or encoded here."""
+        if b.obs_frames is None:
+            return b.obs, b.next_obs
+        return self.replay_features(b.obs_frames, b.obs), self.replay_features(
+            b.next_frames, b.next_obs, True
+        )
+
+    @torch.no_grad()
+    def update_encoder_target(self) -> None:
+        if self.encoder_target is not None:
+            for p, p_target in zip(self.encoder.parameters(), self.encoder_target.parameters(), strict=True):
+                p_target.lerp_(p, self.config.encoder_tau)
 
     # -- acting: subclasses give act (deterministic) and explore (the behaviour policy) -----------------
     def act(self, features: Tensor) -> Tensor:
@@ -250,13 +338,21 @@ class FeaturePolicy(PreTrainedPolicy):
 
     def lerobot_train_batch(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """``lerobot-train``'s batch of (o_t, o_t+1) pairs (``observation_delta_indices``) as transitions."""
-        features = self.observation_features(batch, random_crop=self.encoder is not None)  # (B, 2, D)
+        crop = self.encoder is not None
+        keys = [*self.config.camera_keys, *self.config.state_keys]
+        if self.encoder_target is None:
+            features = self.observation_features(batch, random_crop=crop)  # (B, 2, D)
+            obs, next_obs = features[:, 0], features[:, 1]
+        else:  # fine-tuning: the next observation through the target encoder
+            obs = self.observation_features({k: batch[k][:, 0] for k in keys}, random_crop=crop)
+            with torch.no_grad():
+                next_obs = self.observation_features({k: batch[k][:, 1] for k in keys}, crop, target=True)
         pad_key = f"{(self.config.state_keys or self.config.camera_keys)[0]}_is_pad"
         return {
-            "obs": features[:, 0],
+            "obs": obs,
             "action": batch["action"],
             "reward": batch["next.reward"].float(),
-            "next_obs": features[:, 1],
+            "next_obs": next_obs,
             "terminal": torch.zeros_like(batch["next.reward"]),  # Fetch episodes end by time limit only
             "valid": ~batch[pad_key][:, 1] if pad_key in batch else None,  # the last frame has no successor
         }

@@ -8,6 +8,11 @@ next observation, which is DrQ/CURL's random-crop augmentation without running t
 
 Memory per frame with the three-camera default: 4 crops x 256 x float16 = 2 KB (vs ~254 KB for LeRobot's
 float32 image buffer), so a 200k-step run fits in ~0.5 GB.
+
+When the policy fine-tunes its encoder, features change with every update and cannot be stored. A frame
+then also holds the encoder's *input* (``frame_shape``: the frozen convs' maps over the whole image, float16,
+or the uint8 views), one per frame, cropped and encoded by the policy at sampling time
+(``FeaturePolicy.replay_observations``); ``Batch.obs``/``next_obs`` are then the states alone.
 """
 
 from __future__ import annotations
@@ -28,13 +33,27 @@ class Batch:
     is_demo: torch.Tensor  # (B,) bool: the transition comes from the demonstrations
     # (B,) gamma^k for the k steps that ``reward`` sums (n-step returns); None when every k is 1
     discount: torch.Tensor | None = None
+    # (B, *frame_shape) the stored encoder inputs of obs / next_obs (fine-tuning); None otherwise
+    obs_frames: torch.Tensor | None = None
+    next_frames: torch.Tensor | None = None
 
 
 class ReplayBuffer:
-    def __init__(self, capacity: int, num_crops: int, feature_dim: int, state_dim: int, action_dim: int):
+    def __init__(
+        self,
+        capacity: int,
+        num_crops: int,
+        feature_dim: int,
+        state_dim: int,
+        action_dim: int,
+        frame_shape: tuple[int, ...] | None = None,
+        frame_dtype: np.dtype | type = np.float16,
+    ):
         self.capacity = capacity  # transitions (frames get capacity + room for episode starts)
-        frame_capacity = capacity * 2 + 16  # worst case: one-step episodes
+        frame_capacity = capacity * 2 + 16  # worst case: one-step episodes (np.zeros: pages stay unused)
         self.features = np.zeros((frame_capacity, num_crops, feature_dim), dtype=np.float16)
+        # the encoder inputs when the policy fine-tunes its encoder (module docstring)
+        self.frames = None if frame_shape is None else np.zeros((frame_capacity, *frame_shape), frame_dtype)
         self.states = np.zeros((frame_capacity, state_dim), dtype=np.float32)
         self.obs_idx = np.zeros(capacity, dtype=np.int64)
         self.next_idx = np.zeros(capacity, dtype=np.int64)
@@ -49,13 +68,18 @@ class ReplayBuffer:
     def num_crops(self) -> int:
         return self.features.shape[1]
 
-    def add_frame(self, features: np.ndarray, state: np.ndarray) -> int:
-        """Store one observation: ``features`` (K, feature_dim) (feature_dim may be 0), ``state`` (state_dim,)."""
+    def add_frame(self, features: np.ndarray, state: np.ndarray, frame: np.ndarray | None = None) -> int:
+        """Store one observation: ``features`` (K, feature_dim) (feature_dim may be 0), ``state`` (state_dim,),
+        and ``frame`` (frame_shape) when the buffer keeps encoder inputs."""
         if self.num_frames >= len(self.states):
             raise RuntimeError(f"replay buffer full ({len(self.states)} frames): raise its capacity")
+        if (frame is None) != (self.frames is None):
+            raise ValueError("pass a frame exactly when the buffer was built with a frame_shape")
         i = self.num_frames
         self.features[i] = features
         self.states[i] = state
+        if self.frames is not None:
+            self.frames[i] = frame
         self.num_frames += 1
         return i
 
@@ -99,14 +123,17 @@ class ReplayBuffer:
         k_obs = rng.integers(0, self.num_crops, batch_size)
         k_next = rng.integers(0, self.num_crops, batch_size)
         reward, last, discount = self._n_step(idx, n_step, gamma)
+        obs_frames, next_frames = self.obs_idx[idx], self.next_idx[last]
         return Batch(
-            obs=self._features(self.obs_idx[idx], k_obs, device),
+            obs=self._features(obs_frames, k_obs, device),
             action=torch.as_tensor(self.actions[idx], device=device),
             reward=torch.as_tensor(reward, device=device),
-            next_obs=self._features(self.next_idx[last], k_next, device),
+            next_obs=self._features(next_frames, k_next, device),
             terminal=torch.as_tensor(self.terminals[last], device=device),
             is_demo=torch.as_tensor(self.is_demo[idx], device=device),
             discount=None if n_step == 1 else torch.as_tensor(discount, device=device),
+            obs_frames=self._frames(obs_frames, device),
+            next_frames=self._frames(next_frames, device),
         )
 
     def _n_step(self, idx: np.ndarray, n: int, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -129,6 +156,9 @@ class ReplayBuffer:
         encoded = self.features[frames, crops].astype(np.float32)
         return torch.as_tensor(np.concatenate([encoded, self.states[frames]], axis=1), device=device)
 
+    def _frames(self, frames: np.ndarray, device) -> torch.Tensor | None:
+        return None if self.frames is None else torch.as_tensor(self.frames[frames], device=device)
+
     # -- checkpointing -------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, np.ndarray]:
         f, n = self.num_frames, self.size
@@ -141,6 +171,7 @@ class ReplayBuffer:
             "rewards": self.rewards[:n],
             "terminals": self.terminals[:n],
             "is_demo": self.is_demo[:n],
+            **({} if self.frames is None else {"frames": self.frames[:f]}),
         }
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
@@ -153,7 +184,16 @@ class ReplayBuffer:
                 f"checkpointed buffer holds frames {state['features'].shape[1:]} + state {state['states'].shape[1:]}, "
                 f"this run expects {self.features.shape[1:]} + {self.states.shape[1:]}: the config changed"
             )
+        mine = None if self.frames is None else self.frames.shape[1:]
+        theirs = state["frames"].shape[1:] if "frames" in state else None
+        if mine != theirs:
+            raise ValueError(
+                f"checkpointed buffer holds encoder inputs {theirs}, this run expects {mine}: the config "
+                "changed (finetune_encoder / frozen_conv_layers)"
+            )
         self.features[:f], self.states[:f] = state["features"], state["states"]
+        if self.frames is not None:
+            self.frames[:f] = state["frames"]
         for name in ("obs_idx", "next_idx", "actions", "rewards", "terminals", "is_demo"):
             getattr(self, name)[:n] = state[name]
         self.num_frames, self.size = f, n

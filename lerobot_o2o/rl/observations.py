@@ -1,6 +1,7 @@
-"""From env observations and dataset frames to the policy's feature vectors — the same path ``lerobot-eval``
-takes (``preprocess_observation`` → the policy's preprocessor → ``observation_features``), so a policy trained
-here behaves the same when LeRobot evaluates it."""
+"""From env observations and dataset frames to what the replay buffer stores: the policy's feature vectors
+(or, when it fine-tunes its encoder, the encoder's input) — the same path ``lerobot-eval`` takes
+(``preprocess_observation`` → the policy's preprocessor → ``observation_features``), so a policy trained here
+behaves the same when LeRobot evaluates it."""
 
 from __future__ import annotations
 
@@ -17,37 +18,54 @@ class Featurizer:
     def __init__(self, policy: FeaturePolicy, preprocessor, num_crops: int, seed: int):
         self.policy = policy
         self.preprocessor = preprocessor  # LeRobot pipeline: batch dim, device, mean/std of the states
-        self.num_crops = num_crops if policy.encoder is not None else 1
+        # Frozen encoder: K crops' features per frame. Fine-tuning: one stored encoder input per frame instead.
+        self.stores_frames = policy.stores_encoder_input
+        self.encodes_crops = policy.encoder is not None and not self.stores_frames
+        self.num_crops = num_crops if self.encodes_crops else 1
         self.generator = torch.Generator().manual_seed(seed)  # crops drawn at insertion
 
     @property
     def feature_dim(self) -> int:
-        return self.policy.encoder.feature_dim if self.policy.encoder is not None else 0
+        """Size of the stored feature vectors (0 when there are none to store)."""
+        return self.policy.encoder.feature_dim if self.encodes_crops else 0
 
     @property
     def state_dim(self) -> int:
-        return self.policy.obs_dim - self.feature_dim
+        encoded = self.policy.encoder.feature_dim if self.policy.encoder is not None else 0
+        return self.policy.obs_dim - encoded
+
+    def frame_spec(self) -> tuple[tuple[int, ...] | None, type]:
+        """Shape and dtype of the stored encoder input per frame (``(None, ...)``: none is stored)."""
+        if not self.stores_frames:
+            return None, np.float16
+        curl = self.policy.encoder.config
+        blank = torch.zeros(1, curl.in_channels, curl.image_size, curl.image_size, dtype=torch.uint8)
+        layers = self.policy.config.frozen_conv_layers
+        with torch.no_grad():
+            shape = tuple(self.policy.encoder.maps(blank, layers).shape[1:])
+        return shape, np.float16 if layers else np.uint8
 
     def lerobot_batch(self, env_obs: dict[str, Any]) -> dict[str, torch.Tensor]:
         """A (batched) env observation as the policy's normalised input batch."""
         return self.preprocessor(preprocess_observation(env_obs))
 
     @torch.no_grad()
-    def frames(self, batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
-        """Normalised batch (N frames) -> (features (N, K, feature_dim) of K random crops, states (N, S))."""
+    def frames(self, batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Normalised batch (N frames) -> (features (N, K, feature_dim) of K random crops, states (N, S),
+        stored encoder inputs (N, *frame_shape) or None)."""
         cfg = self.policy.config
         states = torch.cat([batch[k] for k in cfg.state_keys], dim=-1) if cfg.state_keys else None
         n = batch[(cfg.state_keys or cfg.camera_keys)[0]].shape[0]
-        if self.policy.encoder is None:
-            return np.zeros((n, 1, 0), dtype=np.float16), states.cpu().numpy()
+        states = states.cpu().numpy() if states is not None else np.zeros((n, 0), dtype=np.float32)
+        stored = self.policy.replay_frames(batch).cpu().numpy() if self.stores_frames else None
+        if not self.encodes_crops:
+            return np.zeros((n, 1, 0), dtype=np.float16), states, stored
         images = {k: batch[k] for k in cfg.camera_keys}
         crops = [
             self.policy.encoder(images, random_crop=True, generator=self.generator)
             for _ in range(self.num_crops)
         ]
-        features = torch.stack(crops, dim=1).cpu().numpy().astype(np.float16)
-        states = states.cpu().numpy() if states is not None else np.zeros((n, 0), dtype=np.float32)
-        return features, states
+        return torch.stack(crops, dim=1).cpu().numpy().astype(np.float16), states, stored
 
     @torch.no_grad()
     def act(self, batch: dict[str, torch.Tensor]) -> np.ndarray:

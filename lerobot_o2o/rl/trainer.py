@@ -172,8 +172,15 @@ class Trainer:
         self.optimizer = self.policy.make_optimizer()
 
         capacity = self.dataset.num_frames + cfg.online_steps + 1
+        frame_shape, frame_dtype = self.featurizer.frame_spec()
         self.buffer = ReplayBuffer(
-            capacity, self.featurizer.num_crops, self.featurizer.feature_dim, self.featurizer.state_dim, 4
+            capacity,
+            self.featurizer.num_crops,
+            self.featurizer.feature_dim,
+            self.featurizer.state_dim,
+            4,
+            frame_shape,
+            frame_dtype,
         )
         self.env = self._make_env()
         self.eval_env = self._make_env()
@@ -228,8 +235,11 @@ class Trainer:
             else:  # states only: read the columns, skip the image decoding
                 raw = {k: torch.as_tensor(np.stack([hf[int(i)][k] for i in rows])) for k in keys}
             batch = self.preprocessor(raw)
-            features, states = self.featurizer.frames(batch)
-            frame_ids = [self.buffer.add_frame(f, s) for f, s in zip(features, states, strict=True)]
+            features, states, stored = self.featurizer.frames(batch)
+            stored = [None] * len(states) if stored is None else stored
+            frame_ids = [
+                self.buffer.add_frame(f, s, x) for f, s, x in zip(features, states, stored, strict=True)
+            ]
             for j in range(len(rows) - 1):
                 self.buffer.add_transition(
                     frame_ids[j], actions[rows[j]], rewards[rows[j]], frame_ids[j + 1], False, demo=True
@@ -320,8 +330,8 @@ class Trainer:
     def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
         """Store an env observation as a frame; returns its id and its LeRobot batch (the policy acts on it)."""
         batch = self.featurizer.lerobot_batch(obs)
-        features, states = self.featurizer.frames(batch)
-        return self.buffer.add_frame(features[0], states[0]), batch
+        features, states, stored = self.featurizer.frames(batch)
+        return self.buffer.add_frame(features[0], states[0], None if stored is None else stored[0]), batch
 
     def evaluate(self) -> dict[str, Any]:
         cfg = self.cfg

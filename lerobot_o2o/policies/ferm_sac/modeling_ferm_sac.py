@@ -99,11 +99,13 @@ class FermSACPolicy(FeaturePolicy):
             {"params": [self.log_alpha], "lr": cfg.temperature_lr, "betas": (cfg.temperature_beta, 0.999)},
         ]
         if self.encoder is not None and cfg.finetune_encoder:
-            groups.append({"params": list(self.encoder.parameters()), "lr": cfg.critic_lr})
+            trainable = [p for p in self.encoder.parameters() if p.requires_grad]  # frozen_conv_layers
+            groups.append({"params": trainable, "lr": cfg.critic_lr})
         return torch.optim.Adam(groups)
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
-        return self.sac_loss(b.obs, b.action, b.reward, b.next_obs, b.terminal, b.discount, update_actor)
+        obs, next_obs = self.replay_observations(b)
+        return self.sac_loss(obs, b.action, b.reward, next_obs, b.terminal, b.discount, update_actor)
 
     def sac_loss(
         self,
@@ -128,6 +130,7 @@ class FermSACPolicy(FeaturePolicy):
         info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "alpha": alpha.item()}
 
         if update_actor and int(self.num_updates) % cfg.actor_update_freq == 0:
+            obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (CURL's detach_encoder)
             pi, log_prob, _ = self.actor(obs)
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}  # the actor must not move Q
             q_pi = torch.min(*functional_call(self.critic, frozen, (obs, pi)))
@@ -149,4 +152,5 @@ class FermSACPolicy(FeaturePolicy):
                     self.critic.parameters(), self.critic_target.parameters(), strict=True
                 ):
                     p_target.lerp_(p, self.config.critic_tau)
+            self.update_encoder_target()
         self.num_updates += 1

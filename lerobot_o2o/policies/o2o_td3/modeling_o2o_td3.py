@@ -8,8 +8,9 @@ The algorithm is TD3+BC (Fujimoto & Gu) with the paper's one change, the schedul
 
 ``bc_weight`` is 1 offline (TD3+BC), falls linearly to 0 over the transition, then 0 (TD3). Every update —
 ``lerobot-train``'s offline steps and ``lerobot-o2o-train``'s offline and online steps — goes through
-:meth:`O2OTD3Policy.td3_loss` on observation *features* (the frozen CURL encoder's output, plus the
-normalised robot state; or the normalised state alone in the state-observation mode).
+:meth:`O2OTD3Policy.td3_loss` on observation *features* (the CURL encoder's output — frozen, the paper's
+way, or fine-tuned by the critic loss — plus the normalised robot state; or the normalised state alone in the
+state-observation mode).
 """
 
 from __future__ import annotations
@@ -79,11 +80,12 @@ class O2OTD3Policy(FeaturePolicy):
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
+        obs, next_obs = self.replay_observations(b)
         return self.td3_loss(
-            b.obs,
+            obs,
             b.action,
             b.reward,
-            b.next_obs,
+            next_obs,
             b.terminal,
             self.bc_weight(t),
             is_demo=b.is_demo,
@@ -148,6 +150,7 @@ class O2OTD3Policy(FeaturePolicy):
 
         self._actor_updated = update_actor and int(self.num_updates) % cfg.policy_delay == 0
         if self._actor_updated:
+            obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (FERM/CURL/DrQ)
             pi = self.actor(obs)
             # Q through detached critic weights: the actor loss must not move the critics.
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
@@ -209,4 +212,5 @@ class O2OTD3Policy(FeaturePolicy):
                 for net, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
                     for p, p_target in zip(net.parameters(), target.parameters(), strict=True):
                         p_target.lerp_(p, tau)
+            self.update_encoder_target()
         self.num_updates += 1

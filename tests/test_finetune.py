@@ -1,0 +1,187 @@
+"""Fine-tuning the encoder through the critic: stored conv maps equal encoding image crops, only the layers
+that should learn do, the actor's loss never reaches the encoder, and the trainer runs it end to end."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+from policy_helpers import ACTION_OUTPUT
+
+import lerobot_policy_o2o  # noqa: F401  (registers the policies)
+from lerobot_o2o.encoders.checkpoint import load_encoder, save_encoder
+from lerobot_o2o.encoders.config import CurlConfig
+from lerobot_o2o.encoders.model import CameraEncoder, PixelEncoder
+from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
+from lerobot_o2o.policies.ferm_sac.modeling_ferm_sac import FermSACPolicy
+from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+from lerobot_o2o.rl.buffer import Batch
+
+CAMERAS = ["global", "wrist", "goal"]
+# small: 40 px images, 32 px crops (maps 19 -> 17 -> 15 -> 13 over the whole image, 9 for a crop)
+TINY = dict(image_size=40, crop_size=32, num_filters=4, feature_dim=8, num_keypoints=4, updates=0)
+
+
+@pytest.mark.parametrize("readout", ["flatten", "spatial_softmax"])
+@pytest.mark.parametrize("views", ["stacked", "per_view"])
+def test_cropped_maps_of_the_whole_image_equal_encoding_the_image_crop(readout, views):
+    torch.manual_seed(0)
+    encoder = CameraEncoder(CurlConfig(readout=readout, views=views, **TINY))
+    images = torch.randint(0, 256, (3, 9, 40, 40), dtype=torch.uint8)
+    centre = encoder.encode_stacked(images)
+    for layers in range(5):
+        maps = encoder.maps(images, layers)
+        torch.testing.assert_close(encoder.encode_maps(maps, layers), centre, rtol=0, atol=1e-6)
+        if layers:  # an off-centre crop of the maps is the image crop at twice the offset
+            top, left = 1, 3
+            side = maps.shape[-1] - (40 - 32) // 2
+            from_maps = encoder.encoder.head(maps[..., top : top + side, left : left + side], layers)
+            from_image = encoder.encoder(images[..., 2 * top : 2 * top + 32, 2 * left : 2 * left + 32])
+            torch.testing.assert_close(from_maps, from_image, rtol=0, atol=1e-6)
+
+
+def pixel_policy(tmp_path: Path, cls=O2OTD3Policy, config_class=O2OTD3Config, **kwargs):
+    curl = CurlConfig(readout="spatial_softmax", **TINY)
+    torch.manual_seed(0)
+    save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
+    inputs = {f"observation.images.{c}": PolicyFeature(FeatureType.VISUAL, (3, 40, 40)) for c in CAMERAS}
+    inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (10,))
+    config = config_class(
+        device="cpu",
+        push_to_hub=False,
+        input_features=inputs,
+        output_features=ACTION_OUTPUT,
+        encoder_path=str(tmp_path / "encoder"),
+        finetune_encoder=True,
+        **kwargs,
+    )
+    return cls(config)
+
+
+def replay_batch(policy, n=16, seed=0) -> Batch:
+    g = torch.Generator().manual_seed(seed)
+    images = {k: torch.randint(0, 256, (2 * n, 3, 40, 40), generator=g, dtype=torch.uint8)
+              for k in policy.config.camera_keys}  # fmt: skip
+    frames = policy.replay_frames(images)
+    return Batch(
+        obs=torch.randn(n, 10, generator=g),
+        action=torch.rand(n, 4, generator=g) * 2 - 1,
+        reward=-torch.ones(n),
+        next_obs=torch.randn(n, 10, generator=g),
+        terminal=torch.zeros(n),
+        is_demo=torch.ones(n, dtype=torch.bool),
+        obs_frames=frames[:n],
+        next_frames=frames[n:],
+    )
+
+
+@pytest.mark.parametrize("frozen", [0, 3, 4])
+def test_only_the_layers_after_the_frozen_convs_learn_and_only_from_the_critic(tmp_path, frozen):
+    policy = pixel_policy(tmp_path, frozen_conv_layers=frozen)
+    encoder = policy.encoder.encoder
+    learning = {n for n, p in encoder.named_parameters() if p.requires_grad}
+    convs_learning = {n.split(".")[1] for n in learning if n.startswith("convs.")}
+    assert convs_learning == {str(i) for i in range(frozen, 4)}
+    assert {"fc.weight", "ln.weight", "spatial_softmax.keypoints.weight"} <= learning
+    assert not any(p.requires_grad for p in policy.encoder_target.parameters())
+    b = replay_batch(policy)
+    expected = (9, 40, 40) if frozen == 0 else (4, 13 + 2 * (4 - frozen), 13 + 2 * (4 - frozen))
+    assert tuple(b.obs_frames.shape[1:]) == expected
+    assert b.obs_frames.dtype == (torch.uint8 if frozen == 0 else torch.float16)
+
+    def encoder_grads(update_actor: bool) -> dict[str, torch.Tensor]:
+        policy.zero_grad(set_to_none=True)
+        torch.manual_seed(1)  # the same target-policy noise and crops in both calls
+        loss, _ = policy.rl_loss(b, t=1, update_actor=update_actor)
+        loss.backward()
+        return {n: p.grad.clone() for n, p in encoder.named_parameters() if p.requires_grad}
+
+    with_actor, critic_only = encoder_grads(True), encoder_grads(False)
+    assert policy._actor_updated is False  # (the second call); the first updated the actor
+    assert all(g.abs().sum() > 0 for g in critic_only.values())  # the TD loss trains the encoder ...
+    for name, grad in critic_only.items():  # ... and the actor's loss adds nothing to it
+        torch.testing.assert_close(with_actor[name], grad)
+
+
+def test_the_target_encoder_follows_by_ema_with_the_critic_targets(tmp_path):
+    policy = pixel_policy(tmp_path, frozen_conv_layers=4, encoder_tau=0.5)
+    optimizer = policy.make_optimizer()
+    before = {n: p.clone() for n, p in policy.encoder_target.named_parameters()}
+    loss, _ = policy.rl_loss(replay_batch(policy), t=1)
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    policy.update()
+    for (name, target), online in zip(
+        policy.encoder_target.named_parameters(), policy.encoder.parameters(), strict=True
+    ):
+        torch.testing.assert_close(target, 0.5 * before[name] + 0.5 * online)
+
+
+def test_ferm_sac_fine_tunes_the_same_way(tmp_path):
+    policy = pixel_policy(tmp_path, FermSACPolicy, FermSACConfig, frozen_conv_layers=3)
+    optimizer = policy.make_optimizer()
+    head = policy.encoder.encoder.fc.weight.clone()
+    frozen = policy.encoder.encoder.convs[0].weight.clone()
+    loss, _ = policy.rl_loss(replay_batch(policy), t=1)
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    assert not torch.equal(policy.encoder.encoder.fc.weight, head)
+    assert torch.equal(policy.encoder.encoder.convs[0].weight, frozen)
+
+
+def test_bad_fine_tuning_configs_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="frozen_conv_layers=-1 must be >= 0"):
+        O2OTD3Config(frozen_conv_layers=-1)
+    with pytest.raises(ValueError, match=r"the encoder has 4 conv layers: use 0\.\.4"):
+        pixel_policy(tmp_path, frozen_conv_layers=5)
+
+
+def test_trainer_fine_tunes_end_to_end_and_the_policy_reloads_with_its_encoder(tmp_path):
+    from test_o2o_td3 import small_config
+
+    from lerobot_o2o.rl.trainer import train
+
+    curl = CurlConfig(num_filters=4, feature_dim=16, readout="spatial_softmax", num_keypoints=8, updates=0)
+    save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
+    cfg = small_config(tmp_path / "run")
+    cfg.online_steps, cfg.checkpoint_every = 20, 20
+    cfg.eval.every, cfg.eval.episodes = 20, 1
+    cfg.policy.offline_steps, cfg.policy.transition_steps = 5, 10
+    cfg.policy.encoder_path = str(tmp_path / "encoder")
+    cfg.policy.finetune_encoder, cfg.policy.frozen_conv_layers = True, 3
+    out = train(cfg)
+
+    with np.load(out / "checkpoint" / "buffer.npz") as buffer:
+        assert buffer["frames"].shape[1:] == (4, 45, 45)  # the 3 frozen convs' maps of each 100 px frame
+        assert buffer["frames"].dtype == np.float16 and buffer["features"].shape[1:] == (1, 0)
+    policy = O2OTD3Policy.from_pretrained(out / "policy")
+    initial, _ = load_encoder(tmp_path / "encoder")
+    for name, weight in initial.state_dict().items():
+        learned = policy.encoder.encoder.state_dict()[name]
+        assert torch.equal(weight, learned) == name.startswith(("convs.0", "convs.1", "convs.2")), name
+    images = {k: torch.rand(2, 3, 100, 100) for k in policy.config.camera_keys}
+    batch = {**images, "observation.state": torch.zeros(2, 10)}
+    again = O2OTD3Policy.from_pretrained(out / "policy")
+    torch.testing.assert_close(policy.select_action(batch), again.select_action(batch), rtol=0, atol=0)
+
+
+def test_lerobot_train_steps_fine_tune_through_the_target_encoder_for_the_next_frame(tmp_path):
+    policy = pixel_policy(tmp_path, frozen_conv_layers=0)
+    n = 8
+    batch = {k: torch.rand(n, 2, 3, 40, 40) for k in policy.config.camera_keys}
+    batch |= {
+        "observation.state": torch.randn(n, 2, 10),
+        "observation.state_is_pad": torch.zeros(n, 2, dtype=torch.bool),
+        "action": torch.rand(n, 4) * 2 - 1,
+        "next.reward": -torch.ones(n),
+    }
+    transitions = policy.lerobot_train_batch(batch)
+    assert transitions["obs"].requires_grad and not transitions["next_obs"].requires_grad
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    assert policy.encoder.encoder.convs[0].weight.grad.abs().sum() > 0
+    assert all(p.grad is None for p in policy.encoder_target.parameters())
