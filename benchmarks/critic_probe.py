@@ -97,7 +97,9 @@ def main() -> None:
     tr.close()
 
     dest = ROOT / "benchmarks" / "results" / "reach" / "critic_probe.json"
-    dest.write_text(json.dumps(result, indent=2))
+    from lerobot_o2o.utils.io import write_json
+
+    write_json(dest, result)
     print(json.dumps(result, indent=2))
 
 

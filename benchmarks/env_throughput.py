@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import os
 import platform
 import time
@@ -108,7 +107,9 @@ def main() -> None:
         "rows": rows,
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2))
+    from lerobot_o2o.utils.io import write_json
+
+    write_json(Path(args.out), result)
 
     print(
         "\n| task | obs | size | MSAA | ms/view (global, wrist, goal) | steps/s 1 worker | steps/s 2 workers "

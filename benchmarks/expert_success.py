@@ -10,7 +10,6 @@ Writes a JSON file and prints a Markdown table.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from pathlib import Path
@@ -98,7 +97,9 @@ def main() -> None:
         "results": results,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    from lerobot_o2o.utils.io import write_json
+
+    write_json(args.out, report)
     print(markdown_table(results))
     print(f"\nwrote {args.out}")
 

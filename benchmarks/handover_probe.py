@@ -137,7 +137,9 @@ def main() -> None:
         k: getattr(pc, k) for k in ("alpha", "anchor_offline_actor", "random_action_prob", "q_scale_floor")
     }
     out = {"name": args.name, "seed": args.seed, "flags": extra, "policy": resolved, "rows": rows}
-    (res_dir / f"{args.name}_seed{args.seed}.json").write_text(json.dumps(out, indent=1))
+    from lerobot_o2o.utils.io import write_json
+
+    write_json(res_dir / f"{args.name}_seed{args.seed}.json", out)
     print(f"wrote {res_dir / f'{args.name}_seed{args.seed}.json'}")
 
 

@@ -68,7 +68,9 @@ def main() -> None:
             if key in results:
                 continue
             results[key] = run_cell(args.task, args.obs, variant, seed, args.offline_steps, args.encoder)
-            path.write_text(json.dumps(results, indent=2))
+            from lerobot_o2o.utils.io import write_json
+
+            write_json(path, results)
             print(key, results[key], flush=True)
     print(f"\n| variant | success at the end of the offline phase ({args.task}, {args.obs}) |\n|---|---|")
     for variant in args.variants:

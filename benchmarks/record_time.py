@@ -6,7 +6,6 @@ python benchmarks/record_time.py [--episodes 10] [--out benchmarks/results/recor
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -39,7 +38,9 @@ def main() -> None:
                 }
             )
             print(rows[-1], flush=True)
-    Path(args.out).write_text(json.dumps({"rows": rows}, indent=2))
+    from lerobot_o2o.utils.io import write_json
+
+    write_json(Path(args.out), {"rows": rows})
     print("\n| task | episodes | frames | seconds | size (MB) |\n|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['task']} | {r['episodes']} | {r['frames']} | {r['seconds']:.1f} | {r['size_mb']:.1f} |")

@@ -17,7 +17,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from lerobot_o2o.utils.io import partial_path, replace_dir
+from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 
 log = logging.getLogger(__name__)
 
@@ -132,7 +132,7 @@ def _run_locked(
     if run_dir.exists() and not resume:
         shutil.rmtree(run_dir)  # started but killed before its first checkpoint: nothing to keep
     config_path = run_dir.parent / f"seed{seed}.config.json"  # beside the run (train() wants run_dir empty)
-    config_path.write_text(json.dumps(config, indent=2))
+    write_json(config_path, config)
     flags = ["--extend=true"] if extend else ["--resume=true"] if resume else []
     args = [f"--config_path={config_path}", *flags, *(extra_args or [])]
     cfg = draccus.parse(TrainConfig, args=args)

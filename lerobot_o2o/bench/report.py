@@ -20,6 +20,7 @@ from typing import Any
 
 from lerobot_o2o.bench.cells import cell_name, load_method
 from lerobot_o2o.bench.metrics import CellMetrics, cell_metrics, read_eval_log, summarize
+from lerobot_o2o.utils.io import write_json
 
 TASKS = ("reach", "pick_and_place", "push")
 TASK_TITLES = {"reach": "Reach", "pick_and_place": "PickAndPlace", "push": "Push"}
@@ -359,5 +360,5 @@ def aggregate(results: Path) -> dict[str, Any]:
     (results / "table.md").write_text(table)
     figures = write_figures(cells, results)
     summary = {f"{c.task}/{c.cell}": {f"seed{s}": asdict(m) for s, m in c.metrics().items()} for c in cells}
-    (results / "cells.json").write_text(json.dumps(summary, indent=2))
+    write_json(results / "cells.json", summary)
     return {"table": results / "table.md", "figures": figures, "cells": len(cells)}

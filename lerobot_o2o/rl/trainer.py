@@ -34,7 +34,7 @@ from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.rl.buffer import ReplayBuffer
 from lerobot_o2o.rl.evaluate import evaluate
-from lerobot_o2o.utils.io import partial_path, replace_dir
+from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 
 log = logging.getLogger(__name__)
 LOGGED = ("critic_loss", "q_mean", "bc_mse")  # training metrics on the offline progress bar
@@ -506,7 +506,7 @@ def train(cfg: TrainConfig) -> Path:
         )
     out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(cfg)
-    (out / "train_config.json").write_text(json.dumps(resolved_config(cfg), indent=2))
+    write_json(out / "train_config.json", resolved_config(cfg))
     if cfg.resume:
         trainer.load_checkpoint()
     else:
@@ -527,7 +527,7 @@ def train(cfg: TrainConfig) -> Path:
         "started_at_env_step": started_at,
         **getattr(trainer, "throughput", {}),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "summary.json", summary)
     trainer.close()
     print(
         f"done: success {summary['final_success']:.0%} after {cfg.online_steps} online steps "
