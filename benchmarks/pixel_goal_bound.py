@@ -80,6 +80,15 @@ def main() -> None:
     parser.add_argument(
         "--readout", default="flatten", help="the encoder's readout: flatten | spatial_softmax"
     )
+    parser.add_argument(
+        "--frozen_trunk",
+        default=None,
+        help="freeze the conv trunk: 'random' (its fresh init) or an encoder folder whose convs to load; "
+        "only the readout and the head learn (what fine-tuning the readout through the critic could reach)",
+    )
+    parser.add_argument(
+        "--frozen_layers", type=int, default=None, help="with --frozen_trunk: freeze only the first N convs"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="benchmarks/results/pixel_goal_bound.json")
     parser.add_argument("--force", action="store_true")
@@ -89,6 +98,10 @@ def main() -> None:
         key += f"/max_shift{args.max_shift}"
     if args.readout != "flatten":
         key += f"/{args.readout}"
+    if args.frozen_trunk is not None:
+        key += f"/frozen_trunk={Path(args.frozen_trunk).name}"
+        if args.frozen_layers is not None:
+            key += f"/frozen_layers={args.frozen_layers}"
     results = json.loads(out.read_text()) if out.is_file() else {}
     if key in results and not args.force:
         print(json.dumps(results[key], indent=2))
@@ -100,8 +113,20 @@ def main() -> None:
     y_fit, y_test = torch.from_numpy(targets(fit)), torch.from_numpy(targets(test))
     mean, std = y_fit.mean(0), y_fit.std(0)
     config = CurlConfig(cameras=args.cameras, readout=args.readout)
-    model = nn.Sequential(PixelEncoder(config), nn.Linear(config.feature_dim, 6))
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    encoder = PixelEncoder(config)
+    if args.frozen_trunk is not None:
+        if args.frozen_trunk != "random":
+            from lerobot_o2o.encoders.checkpoint import load_encoder
+
+            loaded, loaded_config = load_encoder(args.frozen_trunk)
+            if loaded_config.cameras != args.cameras:
+                raise SystemExit(
+                    f"{args.frozen_trunk} reads cameras {loaded_config.cameras}, not {args.cameras}"
+                )
+            encoder.convs.load_state_dict(loaded.convs.state_dict())
+        encoder.convs[: args.frozen_layers].requires_grad_(False)
+    model = nn.Sequential(encoder, nn.Linear(config.feature_dim, 6))
+    optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=config.lr)
     generator = torch.Generator().manual_seed(args.seed)
 
     def held_out_rmse_cm() -> np.ndarray:
@@ -139,6 +164,8 @@ def main() -> None:
         "updates": args.updates,
         "max_shift": args.max_shift,
         "readout": args.readout,
+        "frozen_trunk": args.frozen_trunk,
+        "frozen_layers": args.frozen_layers,
         "seed": args.seed,
         "seconds": round(time.perf_counter() - start, 1),
         "targets": ["goal-gripper x", "goal-gripper y", "goal-gripper z", "goal x", "goal y", "goal z"],

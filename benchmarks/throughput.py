@@ -3,6 +3,7 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
 
     python benchmarks/throughput.py                 # both parts -> benchmarks/results/throughput.json
     python benchmarks/throughput.py --part updates  # the update micro-benchmark only (~1 min)
+    python benchmarks/throughput.py --part finetune # updates that fine-tune the encoder (~5 min)
 
 The batch: 256 (O2O-TD3's batch size) transitions of 266-d features (the frozen 256-d CURL output + the
 10-d robot state), 4-d actions. LeRobot's SAC (``lerobot.rl.algorithms.sac.SACAlgorithm`` with a
@@ -172,6 +173,34 @@ def end_to_end(online_steps: int) -> dict:
     return out
 
 
+def finetune_benchmark(repeats: int, encoder: Path) -> dict:
+    """ms per O2O-TD3 update (batch 256, Reach demos in the buffer) with the encoder frozen (stored features)
+    and fine-tuned through the critic with 4, 3, 2, 1 and 0 of its 4 convs frozen (stored maps / images)."""
+    from lerobot_o2o.rl.trainer import DatasetConfig, TrainConfig, Trainer
+
+    if not encoder.exists():
+        raise SystemExit(f"{encoder} is missing: make it with lerobot-o2o-pretrain (README)")
+    out = {}
+    for frozen in (None, 4, 3, 2, 1, 0):
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = TrainConfig(
+                task="reach",
+                dataset=DatasetConfig(root=str(ROOT / "datasets" / "reach_expert")),
+                output_dir=str(Path(tmp) / "run"),
+                torch_threads=torch.get_num_threads(),
+            )
+            cfg.policy.device, cfg.policy.encoder_path = "cpu", str(encoder)
+            cfg.policy.finetune_encoder = frozen is not None
+            cfg.policy.frozen_conv_layers = frozen or 0
+            trainer = Trainer(cfg)
+            trainer.load_demos()
+            name = "frozen encoder" if frozen is None else f"fine-tuned, frozen_conv_layers={frozen}"
+            out[name] = round(_time(lambda trainer=trainer: trainer.update(1), repeats, warmup=3), 1)
+            trainer.close()
+            print(f"{name}: {out[name]} ms/update", flush=True)
+    return {"ms_per_update": out, "batch": 256, "encoder": str(encoder.relative_to(ROOT))}
+
+
 def main() -> None:
     sys.path.insert(0, str(ROOT))
     import lerobot_policy_o2o  # noqa: F401
@@ -179,7 +208,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--part", choices=["updates", "e2e", "all"], default="all")
+    parser.add_argument("--part", choices=["updates", "e2e", "finetune", "all"], default="all")
+    parser.add_argument(
+        "--encoder",
+        type=Path,
+        default=ROOT / "outputs" / "encoders" / "reach_expert_keypoints",
+        help="the encoder of the fine-tuning part (a keypoint readout: its head is what frozen convs leave)",
+    )
     parser.add_argument("--repeats", type=int, default=100)
     parser.add_argument("--online_steps", type=int, default=500)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the trainer's default is 1)")
@@ -193,11 +228,14 @@ def main() -> None:
     if args.part in ("e2e", "all"):
         result["end_to_end_pixels_reach"] = end_to_end(args.online_steps)
         print(json.dumps(result["end_to_end_pixels_reach"], indent=2))
+    if args.part == "finetune":  # ~5 min: not part of "all"
+        result["finetune_updates"] = finetune_benchmark(max(args.repeats // 10, 3), args.encoder)
     result["note"] = (
         "medians on this machine kind (2 CPU cores); other jobs may have shared the cores: compare within one run"
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2))
+    from lerobot_o2o.utils.io import write_json
+
+    write_json(args.out, result)
 
 
 if __name__ == "__main__":
