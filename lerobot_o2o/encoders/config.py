@@ -43,6 +43,11 @@ class CurlConfig:
     # flattened readout's contrastive training loses (README "Pixel-representation experiments").
     readout: str = "flatten"
     num_keypoints: int = 64  # spatial_softmax only: keypoints, each giving 2 coordinates to the Linear layer
+    # Run the network under bfloat16 autocast (weights stay float32; LayerNorm and the output are float32):
+    # ~3-4x faster conv forward + backward on CPUs with AVX512-BF16 or AMX (this project's machine), slower
+    # on CPUs without them; features within ~1% of float32. Saved with the encoder, so pretraining, RL and
+    # evaluation of one encoder use the same precision. False: float32 throughout (every result so far).
+    autocast_bf16: bool = False
     # -- contrastive pretraining ----------------------------------------------------------------------
     # Key-encoder EMA rate per update: k <- (1 - tau) k + tau q. FERM's encoder_tau (0.05, with
     # --warmup_cpc_ema) for its 1600 CURL warm-up updates; CURL's SAC runs use 0.05 every 2nd step.

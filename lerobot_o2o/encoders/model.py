@@ -69,6 +69,7 @@ class PixelEncoder(nn.Module):
     def __init__(self, config: CurlConfig):
         super().__init__()
         self.per_view = config.views == "per_view"
+        self.autocast_bf16 = config.autocast_bf16
         self.num_views = len(config.cameras)
         in_channels = 3 if self.per_view else config.in_channels
         layers: list[nn.Module] = [nn.Conv2d(in_channels, config.num_filters, 3, stride=2)]
@@ -108,9 +109,10 @@ class PixelEncoder(nn.Module):
         batch = x.shape[0]
         if self.per_view:
             x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
-        for conv in self.convs[: len(self.convs) if layers is None else layers]:
-            x = torch.relu(conv(x))
-        return x.reshape(batch, -1, *x.shape[-2:])
+        with self._autocast(x):
+            for conv in self.convs[: len(self.convs) if layers is None else layers]:
+                x = torch.relu(conv(x))
+        return x.float().reshape(batch, -1, *x.shape[-2:])
 
     def head(self, maps: torch.Tensor, first_layer: int | None = None) -> torch.Tensor:
         """The convs from ``first_layer`` on (default: none left), then the readout: ``(B, C', S', S')`` ->
@@ -119,11 +121,16 @@ class PixelEncoder(nn.Module):
         batch = x.shape[0]
         if self.per_view:
             x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
-        for conv in self.convs[len(self.convs) if first_layer is None else first_layer :]:
-            x = torch.relu(conv(x))
-        if self.spatial_softmax is not None:
-            x = self.spatial_softmax(x)
-        return self.ln(self.fc(x.reshape(batch, -1)))
+        with self._autocast(x):
+            for conv in self.convs[len(self.convs) if first_layer is None else first_layer :]:
+                x = torch.relu(conv(x))
+            if self.spatial_softmax is not None:
+                x = self.spatial_softmax(x)
+            x = self.fc(x.reshape(batch, -1))
+        return self.ln(x.float())
+
+    def _autocast(self, x: torch.Tensor) -> torch.autocast:
+        return torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.autocast_bf16)
 
     def head_modules(self, first_layer: int | None = None) -> list[nn.Module]:
         """What :meth:`head` runs from ``first_layer``: the convs left, the readout, Linear and LayerNorm."""
