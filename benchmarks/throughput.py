@@ -4,6 +4,7 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
     python benchmarks/throughput.py                 # both parts -> benchmarks/results/throughput.json
     python benchmarks/throughput.py --part updates  # the update micro-benchmark only (~1 min)
     python benchmarks/throughput.py --part finetune # updates that fine-tune the encoder (~5 min)
+    python benchmarks/throughput.py --part precision --encoder outputs/encoders/reach_expert  # fp32 vs bf16
 
 The batch: 256 (O2O-TD3's batch size) transitions of 266-d features (the frozen 256-d CURL output + the
 10-d robot state), 4-d actions. LeRobot's SAC (``lerobot.rl.algorithms.sac.SACAlgorithm`` with a
@@ -198,7 +199,48 @@ def finetune_benchmark(repeats: int, encoder: Path) -> dict:
             out[name] = round(_time(lambda trainer=trainer: trainer.update(1), repeats, warmup=3), 1)
             trainer.close()
             print(f"{name}: {out[name]} ms/update", flush=True)
-    return {"ms_per_update": out, "batch": 256, "encoder": str(encoder.relative_to(ROOT))}
+    return {"ms_per_update": out, "batch": 256, "encoder": str(encoder)}
+
+
+def precision_benchmark(repeats: int, encoder: Path) -> dict:
+    """The same encoder in float32 and under bfloat16 autocast (``CurlConfig.autocast_bf16``): ms to encode
+    the 4 random crops of one new frame (what a frozen-encoder RL step does), a batch of 256 frames, and one
+    fine-tuning forward + backward at batch 128."""
+    import dataclasses
+
+    from lerobot_o2o.encoders.checkpoint import load_encoder
+    from lerobot_o2o.encoders.model import CameraEncoder
+
+    if not encoder.exists():
+        raise SystemExit(f"{encoder} is missing: make it with lerobot-o2o-pretrain (README)")
+    weights, config = load_encoder(encoder)
+    frames = torch.randint(0, 256, (256, config.in_channels, config.image_size, config.image_size))
+    frames = frames.to(torch.uint8)
+    out = {}
+    for bf16 in (False, True):
+        model = CameraEncoder(dataclasses.replace(config, autocast_bf16=bf16))
+        model.encoder.load_state_dict(weights.state_dict())
+
+        @torch.no_grad()
+        def crops(model=model):
+            model.encode_stacked(frames[:1].expand(4, -1, -1, -1), random_crop=True)
+
+        @torch.no_grad()
+        def batch(model=model):
+            model.encode_stacked(frames)
+
+        def update(model=model):
+            model.zero_grad(set_to_none=True)
+            model.encode_stacked(frames[:128], random_crop=True).sum().backward()
+
+        name = "bf16 autocast" if bf16 else "float32"
+        out[name] = {
+            "4 crops of one frame (ms)": round(_time(crops, repeats * 5, warmup=3), 2),
+            "256 frames (ms)": round(_time(batch, repeats, warmup=1), 1),
+            "fine-tune fwd+bwd, 128 crops (ms)": round(_time(update, repeats, warmup=1), 1),
+        }
+        print(name, out[name], flush=True)
+    return {"encoder": str(encoder), **out}
 
 
 def main() -> None:
@@ -208,7 +250,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--part", choices=["updates", "e2e", "finetune", "all"], default="all")
+    parser.add_argument("--part", choices=["updates", "e2e", "finetune", "precision", "all"], default="all")
     parser.add_argument(
         "--encoder",
         type=Path,
@@ -230,6 +272,8 @@ def main() -> None:
         print(json.dumps(result["end_to_end_pixels_reach"], indent=2))
     if args.part == "finetune":  # ~5 min: not part of "all"
         result["finetune_updates"] = finetune_benchmark(max(args.repeats // 10, 3), args.encoder)
+    if args.part == "precision":  # ~1 min
+        result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
     result["note"] = (
         "medians on this machine kind (2 CPU cores); other jobs may have shared the cores: compare within one run"
     )
