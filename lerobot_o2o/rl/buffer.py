@@ -83,6 +83,14 @@ class ReplayBuffer:
         self.num_frames += 1
         return i
 
+    def add_frames(
+        self, features: np.ndarray, states: np.ndarray, frames: np.ndarray | None = None
+    ) -> list[int]:
+        """:meth:`add_frame` for N observations at once (``frames`` None when the buffer keeps no encoder
+        inputs); returns their ids."""
+        stored = [None] * len(states) if frames is None else frames
+        return [self.add_frame(f, s, x) for f, s, x in zip(features, states, stored, strict=True)]
+
     def add_transition(
         self, obs: int, action: np.ndarray, reward: float, next_obs: int, terminal: bool, demo: bool = False
     ) -> None:

@@ -235,11 +235,7 @@ class Trainer:
             else:  # states only: read the columns, skip the image decoding
                 raw = {k: torch.as_tensor(np.stack([hf[int(i)][k] for i in rows])) for k in keys}
             batch = self.preprocessor(raw)
-            features, states, stored = self.featurizer.frames(batch)
-            stored = [None] * len(states) if stored is None else stored
-            frame_ids = [
-                self.buffer.add_frame(f, s, x) for f, s, x in zip(features, states, stored, strict=True)
-            ]
+            frame_ids = self.buffer.add_frames(*self.featurizer.frames(batch))
             for j in range(len(rows) - 1):
                 self.buffer.add_transition(
                     frame_ids[j], actions[rows[j]], rewards[rows[j]], frame_ids[j + 1], False, demo=True
@@ -330,8 +326,8 @@ class Trainer:
     def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
         """Store an env observation as a frame; returns its id and its LeRobot batch (the policy acts on it)."""
         batch = self.featurizer.lerobot_batch(obs)
-        features, states, stored = self.featurizer.frames(batch)
-        return self.buffer.add_frame(features[0], states[0], None if stored is None else stored[0]), batch
+        (frame_id,) = self.buffer.add_frames(*self.featurizer.frames(batch))
+        return frame_id, batch
 
     def evaluate(self) -> dict[str, Any]:
         cfg = self.cfg
