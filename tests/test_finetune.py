@@ -187,17 +187,21 @@ def test_lerobot_train_steps_fine_tune_through_the_target_encoder_for_the_next_f
     assert all(p.grad is None for p in policy.encoder_target.parameters())
 
 
-def test_bf16_autocast_encoder_stays_close_to_float32_and_keeps_the_map_crop_identity():
+@pytest.mark.parametrize("readout", ["spatial_softmax", "flatten"])
+def test_bf16_autocast_encoder_stays_close_to_float32_and_keeps_the_map_crop_identity(readout):
+    # bf16 also runs the convs channels-last: the readout must still see the maps in (C, H, W) order
     torch.manual_seed(0)
-    plain = CameraEncoder(CurlConfig(readout="spatial_softmax", **TINY))
-    fast = CameraEncoder(CurlConfig(readout="spatial_softmax", autocast_bf16=True, **TINY))
+    plain = CameraEncoder(CurlConfig(readout=readout, **TINY))
+    fast = CameraEncoder(CurlConfig(readout=readout, autocast_bf16=True, **TINY))
     fast.load_state_dict(plain.state_dict())
     images = torch.randint(0, 256, (6, 9, 40, 40), dtype=torch.uint8)
     a, b = plain.encode_stacked(images), fast.encode_stacked(images)
     assert b.dtype == torch.float32
     assert 0 < (a - b).norm() / a.norm() < 0.05  # bf16 rounding, not another function
     for layers in (0, 2, 4):
-        torch.testing.assert_close(fast.encode_maps(fast.maps(images, layers), layers), b, rtol=0, atol=0)
+        maps = fast.maps(images, layers)
+        assert maps.is_contiguous()  # the replay buffer stores these as they come
+        torch.testing.assert_close(fast.encode_maps(maps, layers), b, rtol=0, atol=0)
     fast(
         dict(zip([f"observation.images.{c}" for c in CAMERAS], images.split(3, dim=1), strict=True))
     ).sum().backward()

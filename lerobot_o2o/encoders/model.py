@@ -110,9 +110,10 @@ class PixelEncoder(nn.Module):
         if self.per_view:
             x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
         with self._autocast(x):
+            x = self._conv_layout(x)
             for conv in self.convs[: len(self.convs) if layers is None else layers]:
                 x = torch.relu(conv(x))
-        return x.float().reshape(batch, -1, *x.shape[-2:])
+        return x.float().contiguous().reshape(batch, -1, *x.shape[-2:])
 
     def head(self, maps: torch.Tensor, first_layer: int | None = None) -> torch.Tensor:
         """The convs from ``first_layer`` on (default: none left), then the readout: ``(B, C', S', S')`` ->
@@ -122,6 +123,7 @@ class PixelEncoder(nn.Module):
         if self.per_view:
             x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
         with self._autocast(x):
+            x = self._conv_layout(x)
             for conv in self.convs[len(self.convs) if first_layer is None else first_layer :]:
                 x = torch.relu(conv(x))
             if self.spatial_softmax is not None:
@@ -131,6 +133,11 @@ class PixelEncoder(nn.Module):
 
     def _autocast(self, x: torch.Tensor) -> torch.autocast:
         return torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.autocast_bf16)
+
+    def _conv_layout(self, x: torch.Tensor) -> torch.Tensor:
+        # oneDNN's bf16 convs skip a reorder per layer on NHWC input: a fine-tuning update of the keypoint
+        # encoder (batch 128, 2 threads) went 320 -> 235 ms here. Same values; float32 keeps its layout.
+        return x.contiguous(memory_format=torch.channels_last) if self.autocast_bf16 else x
 
     def head_modules(self, first_layer: int | None = None) -> list[nn.Module]:
         """What :meth:`head` runs from ``first_layer``: the convs left, the readout, Linear and LayerNorm."""
