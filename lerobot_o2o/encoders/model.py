@@ -105,12 +105,8 @@ class PixelEncoder(nn.Module):
         No padding and one stride-2 layer (the first), so the trunk is shift-equivariant in steps of 2 px:
         the maps of a crop at offset ``(2i, 2j)`` are the whole image's maps cropped at ``(i, j)``. RL can
         store one map per frame and crop it instead of re-running the frozen convs on every update."""
-        x = self._as_float(x)
-        batch = x.shape[0]
-        if self.per_view:
-            x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
+        batch, x = x.shape[0], self._conv_input(x)
         with self._autocast(x):
-            x = self._conv_layout(x)
             for conv in self.convs[: len(self.convs) if layers is None else layers]:
                 x = torch.relu(conv(x))
         return x.float().contiguous().reshape(batch, -1, *x.shape[-2:])
@@ -118,12 +114,8 @@ class PixelEncoder(nn.Module):
     def head(self, maps: torch.Tensor, first_layer: int | None = None) -> torch.Tensor:
         """The convs from ``first_layer`` on (default: none left), then the readout: ``(B, C', S', S')`` ->
         ``(B, feature_dim)``. ``head(x, first_layer=0)`` is the whole encoder."""
-        x = self._as_float(maps)
-        batch = x.shape[0]
-        if self.per_view:
-            x = x.reshape(batch * self.num_views, -1, *x.shape[-2:])
+        batch, x = maps.shape[0], self._conv_input(maps)
         with self._autocast(x):
-            x = self._conv_layout(x)
             for conv in self.convs[len(self.convs) if first_layer is None else first_layer :]:
                 x = torch.relu(conv(x))
             if self.spatial_softmax is not None:
@@ -134,7 +126,11 @@ class PixelEncoder(nn.Module):
     def _autocast(self, x: torch.Tensor) -> torch.autocast:
         return torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.autocast_bf16)
 
-    def _conv_layout(self, x: torch.Tensor) -> torch.Tensor:
+    def _conv_input(self, x: torch.Tensor) -> torch.Tensor:
+        """Images or maps as the convs take them: float, one view per sample with ``per_view``."""
+        x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
+        if self.per_view:
+            x = x.reshape(x.shape[0] * self.num_views, -1, *x.shape[-2:])
         # oneDNN's bf16 convs skip a reorder per layer on NHWC input: a fine-tuning update of the keypoint
         # encoder (batch 128, 2 threads) went 320 -> 235 ms here. Same values; float32 keeps its layout.
         return x.contiguous(memory_format=torch.channels_last) if self.autocast_bf16 else x
@@ -144,10 +140,6 @@ class PixelEncoder(nn.Module):
         start = len(self.convs) if first_layer is None else first_layer
         readout = [m for m in (self.spatial_softmax, self.fc, self.ln) if m is not None]
         return [*self.convs[start:], *readout]
-
-    @staticmethod
-    def _as_float(x: torch.Tensor) -> torch.Tensor:
-        return x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
 
 
 class CurlModel(nn.Module):
