@@ -268,9 +268,16 @@ def _plot_cells(ax, cells: list[Cell]) -> None:
 def _legend(ax, entries: int) -> None:
     """Inside the axes for a few curves; beside them for many (inside, it covered curves)."""
     if entries > 5:
-        ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        legend = ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        legend.set_in_layout(False)  # tight_layout would shrink the axes for it; _save widens the canvas
     else:
         ax.legend(fontsize=6.5, loc="best")
+
+
+def _panels(plt, count: int):
+    """One panel per observation mode, stacked: a legend beside one panel then never covers the next."""
+    fig, axes = plt.subplots(count, 1, figsize=(6.5, 4 * count), squeeze=False)
+    return fig, list(axes[:, 0])
 
 
 def _transition_steps(cell: Cell) -> int:
@@ -292,8 +299,8 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
         if not group:
             continue
         modes = sorted({c.obs for c in group}, reverse=True)  # pixels first
-        fig, axes = plt.subplots(1, len(modes), figsize=(6.5 * len(modes), 4), squeeze=False)
-        for ax, mode in zip(axes[0], modes, strict=True):
+        fig, axes = _panels(plt, len(modes))
+        for ax, mode in zip(axes, modes, strict=True):
             _plot_cells(ax, [c for c in group if c.obs == mode])
             ax.set_title(f"{TASK_TITLES[task]} ({mode}): mean, band = min–max over seeds", fontsize=9)
         fig.tight_layout()
@@ -302,8 +309,8 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
     ablation = [c for c in cells if c.task == "reach" and c.method in ABLATION]
     if ablation:
         modes = sorted({c.obs for c in ablation}, reverse=True)
-        fig, axes = plt.subplots(1, len(modes), figsize=(6.5 * len(modes), 4), squeeze=False)
-        for ax, mode in zip(axes[0], modes, strict=True):
+        fig, axes = _panels(plt, len(modes))
+        for ax, mode in zip(axes, modes, strict=True):
             group = sorted((c for c in ablation if c.obs == mode), key=lambda c: ABLATION.index(c.method))
             _plot_cells(ax, group)
             o2o = next((c for c in group if c.method == "o2o"), None)
@@ -319,8 +326,8 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
         if not group:
             continue
         modes = sorted({c.obs for c in group}, reverse=True)
-        fig, axes = plt.subplots(1, len(modes), figsize=(6.5 * len(modes), 4), squeeze=False)
-        for ax, mode in zip(axes[0], modes, strict=True):
+        fig, axes = _panels(plt, len(modes))
+        for ax, mode in zip(axes, modes, strict=True):
             ref = [c for c in all_cells if c.task == task and c.cell == cell_name("o2o", mode)]
             _plot_cells(ax, ref + sorted((c for c in group if c.obs == mode), key=lambda c: c.cell))
             ax.set_title(f"{TASK_TITLES[task]} ({mode}): experiments vs the default O2O", fontsize=9)
@@ -341,7 +348,9 @@ def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     tmp = path.with_name(f".{path.name}.partial.png")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")  # keeps a legend placed beside the axes
+    legends = [legend for ax in fig.axes if (legend := ax.get_legend()) is not None]
+    # bbox_inches="tight" widens the canvas to a legend placed beside the axes (see _legend)
+    fig.savefig(tmp, dpi=120, bbox_inches="tight", bbox_extra_artists=legends)
     plt.close(fig)
     tmp.replace(path)
     return path
