@@ -219,6 +219,34 @@ def test_killed_run_resumes_and_the_schedule_continues(tmp_path, monkeypatch):
     assert int(O2OTD3Policy.from_pretrained(out / "policy").num_updates) == 80
 
 
+def test_run_killed_in_the_offline_phase_resumes_from_its_offline_checkpoint(tmp_path, monkeypatch):
+    from lerobot_o2o.rl import trainer as trainer_module
+
+    cfg = small_config(tmp_path / "run")
+    cfg.checkpoint_every = 10  # offline: a checkpoint at update 10
+    real_update, calls = trainer_module.Trainer.update, {"n": 0}
+
+    def counting_update(self, t, die_at=None):
+        calls["n"] += 1
+        if calls["n"] == die_at:
+            raise KeyboardInterrupt
+        return real_update(self, t)
+
+    monkeypatch.setattr(trainer_module.Trainer, "update", lambda self, t: counting_update(self, t, 15))
+    with pytest.raises(KeyboardInterrupt):
+        trainer_module.train(cfg)
+    state = torch.load(tmp_path / "run" / "checkpoint" / "trainer_state.pt", weights_only=False)
+    assert state["env_steps"] == 0 and state["eval_rows"] == []
+    calls["n"] = 0
+    monkeypatch.setattr(trainer_module.Trainer, "update", lambda self, t: counting_update(self, t))
+    cfg.resume = True
+    out = trainer_module.train(cfg)
+    assert calls["n"] == 70  # offline updates 11..20, then 60 online: none redone, none skipped
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60] and rows[0]["update"] == 20
+    assert int(O2OTD3Policy.from_pretrained(out / "policy").num_updates) == 80
+
+
 def test_resume_with_a_changed_config_is_refused(tmp_path):
     from lerobot_o2o.rl.trainer import train
 

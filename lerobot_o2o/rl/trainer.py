@@ -78,7 +78,9 @@ class TrainConfig:
     updates_per_step: int = 1
     seed: int = 0  # seeds torch, numpy, python and the env resets
     eval: EvalConfig = field(default_factory=EvalConfig)
-    checkpoint_every: int = 2000  # env steps between checkpoints (and at the end of the offline phase)
+    # env steps between checkpoints online; updates between them offline (a pixel fine-tune's offline phase
+    # is ~25 min on CPU: a kill there must not lose it); and one at the end of the offline phase
+    checkpoint_every: int = 2000
     output_dir: str = "outputs/train/o2o_reach"  # results, checkpoint, final policy
     resume: bool = False  # continue the run in output_dir from its checkpoint
     # Continue a finished (or killed) run to a larger --online_steps: the budget is the one config change
@@ -284,6 +286,8 @@ class Trainer:
                 bar.update(1)
                 if self.t % self.cfg.log_every == 0:  # (BC-only offline updates have no critic terms)
                     bar.set_postfix({k: f"{v:.3f}" for k, v in info.items() if k in LOGGED})
+                if self.t % self.cfg.checkpoint_every == 0 and self.t < pcfg.offline_steps:
+                    self.save_checkpoint()  # the last one follows the end-of-offline evaluation
 
     def run_online(self) -> None:
         from tqdm import tqdm
