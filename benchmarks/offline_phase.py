@@ -6,8 +6,10 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   bc            pure behaviour cloning (alpha = 0: the actor loss is the BC term alone) — the reference
   td3bc_paper   TD3+BC as in the paper: alpha 2.5, lambda = alpha / mean|Q|, no floor
   td3bc_floorN  the same with mean|Q| floored at N in lambda (the deviation this project ships)
+  o2o           the shipped O2O-TD3 defaults, unchanged (what the o2o benchmark cell's offline phase runs)
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
-are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``.
+are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
+``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
 """
 
 from __future__ import annotations
@@ -23,10 +25,13 @@ VARIANTS = {
     "td3bc_paper": {"alpha": 2.5, "q_scale_floor": 0.0},
     "td3bc_floor10": {"alpha": 2.5, "q_scale_floor": 10.0},
     "td3bc_floor50": {"alpha": 2.5, "q_scale_floor": 50.0},
+    "o2o": {},
 }
 
 
-def run_cell(task: str, obs: str, variant: str, seed: int, offline_steps: int, encoder: str | None) -> dict:
+def run_cell(
+    task: str, obs: str, variant: str, seed: int, offline_steps: int, encoder: str | None, episodes: int
+) -> dict:
     import lerobot_policy_o2o  # noqa: F401
     from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig, train
 
@@ -36,7 +41,7 @@ def run_cell(task: str, obs: str, variant: str, seed: int, offline_steps: int, e
         dataset=DatasetConfig(repo_id=f"lerobot_o2o/{task}_expert", root=f"datasets/{task}_expert"),
         online_steps=0,
         seed=seed,
-        eval=EvalConfig(episodes=20),
+        eval=EvalConfig(episodes=episodes),
         output_dir=str(out / "run"),
     )
     cfg.policy.offline_steps = offline_steps
@@ -46,7 +51,12 @@ def run_cell(task: str, obs: str, variant: str, seed: int, offline_steps: int, e
     run = train(cfg)
     row = json.loads((run / "eval.jsonl").read_text().splitlines()[0])
     shutil.rmtree(out, ignore_errors=True)
-    return {"success": row["success"], "success_any": row["success_any"], "offline_steps": offline_steps}
+    return {
+        "success": row["success"],
+        "success_any": row["success_any"],
+        "offline_steps": offline_steps,
+        "eval_episodes": episodes,
+    }
 
 
 def main() -> None:
@@ -57,28 +67,29 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--offline-steps", type=int, default=5000)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    parser.add_argument("--eval-episodes", type=int, default=20, help="evaluation episodes per cell")
     args = parser.parse_args()
     path = Path(f"benchmarks/results/offline_phase_{args.task}_{args.obs}.json")
     # pixel cells are keyed by their encoder too: the same variant on two encoders is two cells
     prefix = f"{Path(args.encoder).name}/" if args.obs == "pixels" and args.encoder else ""
+    suffix = "" if args.eval_episodes == 20 else f"/eval{args.eval_episodes}"
     results = json.loads(path.read_text()) if path.exists() else {}
     for variant in args.variants:
         for seed in args.seeds:
-            key = f"{prefix}{variant}/seed{seed}"
+            key = f"{prefix}{variant}/seed{seed}{suffix}"
             if key in results:
                 continue
-            results[key] = run_cell(args.task, args.obs, variant, seed, args.offline_steps, args.encoder)
+            results[key] = run_cell(
+                args.task, args.obs, variant, seed, args.offline_steps, args.encoder, args.eval_episodes
+            )
             from lerobot_o2o.utils.io import write_json
 
             write_json(path, results)
             print(key, results[key], flush=True)
     print(f"\n| variant | success at the end of the offline phase ({args.task}, {args.obs}) |\n|---|---|")
     for variant in args.variants:
-        vals = [
-            results[f"{prefix}{variant}/seed{s}"]["success"]
-            for s in args.seeds
-            if f"{prefix}{variant}/seed{s}" in results
-        ]
+        keys = [f"{prefix}{variant}/seed{s}{suffix}" for s in args.seeds]
+        vals = [results[k]["success"] for k in keys if k in results]
         print(f"| {prefix}{variant} | {', '.join(f'{v:.0%}' for v in vals)} |")
 
 
