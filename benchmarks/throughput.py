@@ -5,6 +5,8 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
     python benchmarks/throughput.py --part updates  # the update micro-benchmark only (~1 min)
     python benchmarks/throughput.py --part finetune # updates that fine-tune the encoder (~5 min)
     python benchmarks/throughput.py --part precision --encoder outputs/encoders/reach_expert  # fp32 vs bf16
+    python benchmarks/throughput.py --part finetune --encoder outputs/encoders/reach_expert_keypoints_bf16 \
+        --batch_size 128 --threads 2 --frozen_layers 0   # the o2o_finetune*_cpu cells' update
 
 The batch: 256 (O2O-TD3's batch size) transitions of 266-d features (the frozen 256-d CURL output + the
 10-d robot state), 4-d actions. LeRobot's SAC (``lerobot.rl.algorithms.sac.SACAlgorithm`` with a
@@ -174,21 +176,24 @@ def end_to_end(online_steps: int) -> dict:
     return out
 
 
-def finetune_benchmark(repeats: int, encoder: Path) -> dict:
-    """ms per O2O-TD3 update (batch 256, Reach demos in the buffer) with the encoder frozen (stored features)
-    and fine-tuned through the critic with 4, 3, 2, 1 and 0 of its 4 convs frozen (stored maps / images)."""
+def finetune_benchmark(
+    repeats: int, encoder: Path, batch_size: int = 256, settings: tuple = (None, 4, 3, 2, 1, 0)
+) -> dict:
+    """ms per O2O-TD3 update (Reach demos in the buffer) per setting: None = the encoder frozen (stored
+    features), k = fine-tuned through the critic with its first k convs frozen (stored maps; 0: images)."""
     from lerobot_o2o.rl.trainer import DatasetConfig, TrainConfig, Trainer
 
     if not encoder.exists():
         raise SystemExit(f"{encoder} is missing: make it with lerobot-o2o-pretrain (README)")
     out = {}
-    for frozen in (None, 4, 3, 2, 1, 0):
+    for frozen in settings:
         with tempfile.TemporaryDirectory() as tmp:
             cfg = TrainConfig(
                 task="reach",
                 dataset=DatasetConfig(root=str(ROOT / "datasets" / "reach_expert")),
                 output_dir=str(Path(tmp) / "run"),
                 torch_threads=torch.get_num_threads(),
+                batch_size=batch_size,
             )
             cfg.policy.device, cfg.policy.encoder_path = "cpu", str(encoder)
             cfg.policy.finetune_encoder = frozen is not None
@@ -199,7 +204,12 @@ def finetune_benchmark(repeats: int, encoder: Path) -> dict:
             out[name] = round(_time(lambda trainer=trainer: trainer.update(1), repeats, warmup=3), 1)
             trainer.close()
             print(f"{name}: {out[name]} ms/update", flush=True)
-    return {"ms_per_update": out, "batch": 256, "encoder": str(encoder)}
+    return {
+        "ms_per_update": out,
+        "batch": batch_size,
+        "threads": torch.get_num_threads(),
+        "encoder": str(encoder),
+    }
 
 
 def precision_benchmark(repeats: int, encoder: Path) -> dict:
@@ -258,6 +268,14 @@ def main() -> None:
         help="the encoder of the fine-tuning part (a keypoint readout: its head is what frozen convs leave)",
     )
     parser.add_argument("--repeats", type=int, default=100)
+    parser.add_argument("--batch_size", type=int, default=256, help="the fine-tuning part's batch")
+    parser.add_argument(
+        "--frozen_layers",
+        type=int,
+        nargs="+",
+        default=None,
+        help="the fine-tuning part's frozen_conv_layers settings (default: the frozen encoder, then 4 ... 0)",
+    )
     parser.add_argument("--online_steps", type=int, default=500)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the trainer's default is 1)")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "throughput.json")
@@ -271,7 +289,13 @@ def main() -> None:
         result["end_to_end_pixels_reach"] = end_to_end(args.online_steps)
         print(json.dumps(result["end_to_end_pixels_reach"], indent=2))
     if args.part == "finetune":  # ~5 min: not part of "all"
-        result["finetune_updates"] = finetune_benchmark(max(args.repeats // 10, 3), args.encoder)
+        settings = (None, 4, 3, 2, 1, 0) if args.frozen_layers is None else tuple(args.frozen_layers)
+        default = args.batch_size == 256 and args.frozen_layers is None and args.threads == 1
+        key = (
+            "finetune_updates" if default else f"finetune_updates/{args.encoder.name}/batch{args.batch_size}"
+        )
+        key += "" if args.threads == 1 else f"/threads{args.threads}"
+        result[key] = finetune_benchmark(max(args.repeats // 10, 3), args.encoder, args.batch_size, settings)
     if args.part == "precision":  # ~1 min
         result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
     result["note"] = (
