@@ -176,8 +176,11 @@ def end_to_end(online_steps: int) -> dict:
     return out
 
 
+FINETUNE_SETTINGS = (None, 4, 3, 2, 1, 0)  # the frozen encoder, then frozen_conv_layers 4 ... 0
+
+
 def finetune_benchmark(
-    repeats: int, encoder: Path, batch_size: int = 256, settings: tuple = (None, 4, 3, 2, 1, 0)
+    repeats: int, encoder: Path, batch_size: int = 256, settings: tuple = FINETUNE_SETTINGS
 ) -> dict:
     """ms per O2O-TD3 update (Reach demos in the buffer) per setting: None = the encoder frozen (stored
     features), k = fine-tuned through the critic with its first k convs frozen (stored maps; 0: images)."""
@@ -289,7 +292,7 @@ def main() -> None:
         result["end_to_end_pixels_reach"] = end_to_end(args.online_steps)
         print(json.dumps(result["end_to_end_pixels_reach"], indent=2))
     if args.part == "finetune":  # ~5 min: not part of "all"
-        settings = (None, 4, 3, 2, 1, 0) if args.frozen_layers is None else tuple(args.frozen_layers)
+        settings = FINETUNE_SETTINGS if args.frozen_layers is None else tuple(args.frozen_layers)
         default = args.batch_size == 256 and args.frozen_layers is None and args.threads == 1
         key = (
             "finetune_updates" if default else f"finetune_updates/{args.encoder.name}/batch{args.batch_size}"
