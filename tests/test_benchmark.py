@@ -114,6 +114,18 @@ def test_experiment_cells_get_their_own_table_and_figure_not_the_papers(tmp_path
     ]
 
 
+def test_seeds_continued_to_different_budgets_are_compared_at_their_common_budget(tmp_path):
+    # seed 0 continued to 6k and reached 90% at 5k; seed 1 stopped at 3k
+    write_cell(tmp_path, "reach", "o2o", 0, [0.1, 0.2, 0.3, 0.7, 0.8, 0.9, 0.9])
+    write_cell(tmp_path, "reach", "o2o", 1, [0.2, 0.1, 0.4, 0.5])
+    (cell,) = load_cells(tmp_path)
+    row = next(line for line in table_markdown([cell]).splitlines() if line.startswith("| O2O with GSI |"))
+    # at 3k: finals (0.2 + 0.3 + 0.7) / 3 = 40 and (0.1 + 0.4 + 0.5) / 3 = 33; neither seed at 90% yet
+    assert "never / " in row and "/ 37 [33–40] (2 seeds, cut at 3k)" in row
+    whole = cell.metrics(common_budget=False)[0]  # what cells.json keeps: each seed's whole log
+    assert whole.steps_to_90 == 5000 and whole.online_steps == 6000
+
+
 def test_table_without_cells_is_an_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no benchmark cells"):
         aggregate(tmp_path)

@@ -13,6 +13,7 @@ the paper's table and figures: they get their own table beside the O2O cells the
 from __future__ import annotations
 
 import json
+import math
 from collections import defaultdict
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -71,8 +72,19 @@ class Cell:
     def obs(self) -> str:
         return "state" if self.cell.endswith("_state") else "pixels"
 
-    def metrics(self) -> dict[int, CellMetrics]:
-        return {s: cell_metrics(rows) for s, rows in sorted(self.seeds.items())}
+    @property
+    def budget(self) -> int:
+        """The online env steps every seed reached (a seed continued further is read up to here)."""
+        return min(rows[-1]["env_step"] for rows in self.seeds.values())
+
+    def metrics(self, common_budget: bool = True) -> dict[int, CellMetrics]:
+        """Per seed. ``common_budget``: each seed's log cut at :attr:`budget`, so that seeds continued to
+        different budgets are compared at the same step (a median over a 16k and a 10k run means neither)."""
+        budget = self.budget if common_budget else math.inf
+        return {
+            s: cell_metrics([r for r in rows if r["env_step"] <= budget])
+            for s, rows in sorted(self.seeds.items())
+        }
 
 
 def load_cells(results: Path) -> list[Cell]:
@@ -153,7 +165,7 @@ def table_markdown(cells: list[Cell]) -> str:
                 f"{summarize([x.steps_to_convergence for x in m]).steps()} / "
                 f"{summarize([x.final_success for x in m]).percent()}"
             )
-            budget = min(x.online_steps for x in m)
+            budget = cell.budget
             cut = "" if budget >= PAPER_BUDGET[task] else f", cut at {budget / 1000:g}k"
             entries.append(f"{text} ({len(m)} seed{'s' * (len(m) > 1)}{cut})")
         lines.append(
@@ -224,7 +236,7 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
                 f"{summarize(start).percent() if start else '–'} | "
                 f"{summarize([x.steps_to_90 for x in m]).steps()} | "
                 f"{summarize([x.final_success for x in m]).percent()} | "
-                f"{min(x.online_steps for x in m) / 1000:g}k | {about} |"
+                f"{cell.budget / 1000:g}k | {about} |"
             )
     return [
         "",
@@ -368,6 +380,10 @@ def aggregate(results: Path) -> dict[str, Any]:
     table = table_markdown(paper_cells) + "\n".join(experiment_lines(cells)) + "\n"
     (results / "table.md").write_text(table)
     figures = write_figures(cells, results)
-    summary = {f"{c.task}/{c.cell}": {f"seed{s}": asdict(m) for s, m in c.metrics().items()} for c in cells}
+    # per seed over its whole log (the tables cut a cell's seeds at their common budget)
+    summary = {
+        f"{c.task}/{c.cell}": {f"seed{s}": asdict(m) for s, m in c.metrics(common_budget=False).items()}
+        for c in cells
+    }
     write_json(results / "cells.json", summary)
     return {"table": results / "table.md", "figures": figures, "cells": len(cells)}
