@@ -8,7 +8,7 @@ import pytest
 
 from lerobot_o2o.bench.cells import compose, methods
 from lerobot_o2o.bench.metrics import cell_metrics, summarize
-from lerobot_o2o.bench.report import aggregate, load_cells, table_markdown
+from lerobot_o2o.bench.report import aggregate, load_cells, success_curve, table_markdown
 
 
 def rows(successes, every=1000):
@@ -124,6 +124,10 @@ def test_seeds_continued_to_different_budgets_are_compared_at_their_common_budge
     assert "never / " in row and "/ 37 [33–40] (2 seeds, cut at 3k)" in row
     whole = cell.metrics(common_budget=False)[0]  # what cells.json keeps: each seed's whole log
     assert whole.steps_to_90 == 5000 and whole.online_steps == 6000
+    steps, mean, low, high = success_curve(cell)  # the figures stop there too
+    assert (
+        steps == [0, 1000, 2000, 3000] and mean[-1] == pytest.approx(60) and (low[-1], high[-1]) == (50, 70)
+    )
 
 
 def test_table_without_cells_is_an_error(tmp_path):

@@ -250,11 +250,14 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
     ]
 
 
-def _curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]]:
+def success_curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]]:
+    """Mean, min and max over seeds per evaluated step, up to the cell's common budget (past it the mean
+    would switch to the seeds that were continued)."""
     by_step: dict[int, list[float]] = defaultdict(list)
     for rows in cell.seeds.values():
         for r in rows:
-            by_step[int(r["env_step"])].append(100 * float(r["success"]))
+            if r["env_step"] <= cell.budget:
+                by_step[int(r["env_step"])].append(100 * float(r["success"]))
     steps = sorted(by_step)
     mean = [sum(by_step[s]) / len(by_step[s]) for s in steps]
     return steps, mean, [min(by_step[s]) for s in steps], [max(by_step[s]) for s in steps]
@@ -266,7 +269,7 @@ _STYLES = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D"), ((0, (5, 1, 1, 1)),
 
 def _plot_cells(ax, cells: list[Cell]) -> None:
     for i, cell in enumerate(cells):
-        steps, mean, low, high = _curve(cell)
+        steps, mean, low, high = success_curve(cell)
         label = f"{method_label(cell.method, cell.obs)} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
         dash, marker = _STYLES[i % len(_STYLES)]
         (line,) = ax.plot(steps, mean, ls=dash, marker=marker, ms=3.5, mfc="none", lw=1.2, label=label)
