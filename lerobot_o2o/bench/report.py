@@ -77,14 +77,15 @@ class Cell:
         """The online env steps every seed reached (a seed continued further is read up to here)."""
         return min(rows[-1]["env_step"] for rows in self.seeds.values())
 
-    def metrics(self, common_budget: bool = True) -> dict[int, CellMetrics]:
-        """Per seed. ``common_budget``: each seed's log cut at :attr:`budget`, so that seeds continued to
+    def seed_rows(self, common_budget: bool = True) -> dict[int, list[dict[str, Any]]]:
+        """Each seed's eval rows. ``common_budget``: cut at :attr:`budget`, so that seeds continued to
         different budgets are compared at the same step (a median over a 16k and a 10k run means neither)."""
         budget = self.budget if common_budget else math.inf
-        return {
-            s: cell_metrics([r for r in rows if r["env_step"] <= budget])
-            for s, rows in sorted(self.seeds.items())
-        }
+        return {s: [r for r in rows if r["env_step"] <= budget] for s, rows in sorted(self.seeds.items())}
+
+    def metrics(self, common_budget: bool = True) -> dict[int, CellMetrics]:
+        """Per seed, over :meth:`seed_rows`."""
+        return {s: cell_metrics(rows) for s, rows in self.seed_rows(common_budget).items()}
 
 
 def load_cells(results: Path) -> list[Cell]:
@@ -254,10 +255,9 @@ def success_curve(cell: Cell) -> tuple[list[int], list[float], list[float], list
     """Mean, min and max over seeds per evaluated step, up to the cell's common budget (past it the mean
     would switch to the seeds that were continued)."""
     by_step: dict[int, list[float]] = defaultdict(list)
-    for rows in cell.seeds.values():
+    for rows in cell.seed_rows().values():
         for r in rows:
-            if r["env_step"] <= cell.budget:
-                by_step[int(r["env_step"])].append(100 * float(r["success"]))
+            by_step[int(r["env_step"])].append(100 * float(r["success"]))
     steps = sorted(by_step)
     mean = [sum(by_step[s]) / len(by_step[s]) for s in steps]
     return steps, mean, [min(by_step[s]) for s in steps], [max(by_step[s]) for s in steps]
