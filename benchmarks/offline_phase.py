@@ -74,6 +74,8 @@ def main() -> None:
     prefix = f"{Path(args.encoder).name}/" if args.obs == "pixels" and args.encoder else ""
     suffix = "" if args.eval_episodes == 20 else f"/eval{args.eval_episodes}"
     results = json.loads(path.read_text()) if path.exists() else {}
+    from lerobot_o2o.utils.io import write_json  # lazily, like the trainer: --help stays fast
+
     for variant in args.variants:
         for seed in args.seeds:
             key = f"{prefix}{variant}/seed{seed}{suffix}"
@@ -82,8 +84,6 @@ def main() -> None:
             results[key] = run_cell(
                 args.task, args.obs, variant, seed, args.offline_steps, args.encoder, args.eval_episodes
             )
-            from lerobot_o2o.utils.io import write_json
-
             write_json(path, results)
             print(key, results[key], flush=True)
     print(f"\n| variant | success at the end of the offline phase ({args.task}, {args.obs}) |\n|---|---|")

@@ -298,6 +298,8 @@ def main() -> None:
             "finetune_updates" if default else f"finetune_updates/{args.encoder.name}/batch{args.batch_size}"
         )
         key += "" if args.threads == 1 else f"/threads{args.threads}"
+        # runs that differ only in the frozen layers are different cells
+        key += "" if args.frozen_layers is None else "/frozen" + "-".join(map(str, settings))
         result[key] = finetune_benchmark(max(args.repeats // 10, 3), args.encoder, args.batch_size, settings)
     if args.part == "precision":  # ~1 min
         result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
