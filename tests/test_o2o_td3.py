@@ -1,6 +1,7 @@
 """O2O-TD3: the policy contract, the loss, and the offline → online trainer (state observations: fast)."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -170,6 +171,14 @@ def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(smok
     assert rows[0]["bc_weight"] == 1.0 and rows[0]["exploration_scale"] == 0.0
     # t = 20 offline + 30 online updates: 30 of the 40 transition steps done
     assert rows[1]["bc_weight"] == pytest.approx(0.25) and rows[2]["bc_weight"] == 0.0
+    # what training did between rows: update-metric means and the behaviour policy's finished episodes
+    for row in rows:
+        assert math.isfinite(row["train_critic_loss"]) and math.isfinite(row["train_q_mean"])
+        assert row["train_lambda"] > 0  # the actor was updated in every window (policy_delay 2)
+    assert [r["explore_episodes"] for r in rows] == [0, 0, 1]  # Fetch's 50-step episodes: one ends at 50
+    assert "explore_success" not in rows[1] and rows[2]["explore_success"] in (0.0, 1.0)
+    header = (out / "eval.csv").read_text().splitlines()[0].split(",")
+    assert {"train_critic_loss", "explore_episodes", "explore_success"} <= set(header)
     assert (out / "learning_curve.png").stat().st_size > 1000
     assert json.loads((out / "train_config.json").read_text())["policy"]["offline_steps"] == 20
     policy = O2OTD3Policy.from_pretrained(out / "policy")

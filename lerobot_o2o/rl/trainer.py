@@ -7,7 +7,8 @@
    ``transition_steps`` env steps; then plain TD3.
 
 Evaluation (deterministic, fixed seeds) runs after the offline phase and every ``eval.every`` env steps; each
-row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step. ``checkpoint/`` holds everything
+row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step and what training did since the
+last row (``train_*`` means of the update metrics, the behaviour policy's ``explore_success``; `rl/train_stats.py`). ``checkpoint/`` holds everything
 needed to continue (policy, optimizer, buffer, schedule step, RNG states); ``--resume=true`` continues a
 killed run, ``--extend=true --online_steps=N`` a finished one to a larger budget. The final policy is saved
 in LeRobot format under ``policy/`` (``from_pretrained``-loadable).
@@ -34,6 +35,7 @@ from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.rl.buffer import ReplayBuffer
 from lerobot_o2o.rl.evaluate import evaluate
+from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 
 log = logging.getLogger(__name__)
@@ -188,6 +190,8 @@ class Trainer:
         self.eval_env = self._make_env()
         self.env_steps = 0  # online env steps so far
         self.eval_rows: list[dict[str, Any]] = []
+        # since the last eval row (not checkpointed: after a resume, since the resume)
+        self.train_stats = TrainStats()
 
     # -- set-up ----------------------------------------------------------------------------------------
     @staticmethod
@@ -263,6 +267,7 @@ class Trainer:
         torch.nn.utils.clip_grad_norm_(self.optim_params, self.policy.config.grad_clip_norm)
         self.optimizer.step()
         self.policy.update()
+        self.train_stats.add_update(info)
         return info
 
     @property
@@ -301,11 +306,12 @@ class Trainer:
             while self.env_steps < cfg.online_steps:
                 t = pcfg.offline_steps + self.env_steps + 1  # the schedule's clock
                 action = self.featurizer.explore(batch, t, self.rng)[0]
-                obs, reward, terminated, truncated, _ = self.env.step(action)
+                obs, reward, terminated, truncated, step_info = self.env.step(action)
                 nxt, batch = self._insert_frame(obs)
                 self.buffer.add_transition(current, action, reward, nxt, terminated)
                 current = nxt
                 if terminated or truncated:
+                    self.train_stats.add_episode(step_info["is_success"])
                     obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
                     current, batch = self._insert_frame(obs)
                 tic = time.perf_counter()
@@ -347,6 +353,7 @@ class Trainer:
             "update": self.t,
             **self.policy.schedule_values(t),
             **asdict(result),
+            **self.train_stats.row(),
         }
         self.eval_rows.append(row)
         self._write_eval_log()
@@ -361,7 +368,10 @@ class Trainer:
         with open(self.out / "eval.jsonl", "w") as f:
             f.writelines(json.dumps(r) + "\n" for r in self.eval_rows)
         with open(self.out / "eval.csv", "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(self.eval_rows[0]))
+            # the union of the rows' keys: some metrics are policy- or phase-specific, and rows written
+            # before a resume by an older version may lack the training columns
+            fields = list(dict.fromkeys(k for r in self.eval_rows for k in r))
+            writer = csv.DictWriter(f, fieldnames=fields)
             writer.writeheader()
             writer.writerows(self.eval_rows)
 

@@ -1,0 +1,41 @@
+"""What training did between two evaluation rows: the means of the update metrics (critic loss, mean Q,
+lambda, BC error, ...) and the behaviour policy's episode success. An eval row alone says *that* success fell
+at the hand-over; these columns say what the critic and the explorer were doing meanwhile."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+# The schedule's values are already columns of their own; everything else a policy's loss reports is averaged.
+NOT_AVERAGED = frozenset({"bc_weight"})
+
+
+class TrainStats:
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.sums: dict[str, float] = defaultdict(float)
+        self.counts: dict[str, int] = defaultdict(int)
+        self.episodes: list[bool] = []
+
+    def add_update(self, info: dict[str, float]) -> None:
+        """One update's metrics (keys a policy reports only on some updates, e.g. lambda, count those)."""
+        for key, value in info.items():
+            if key not in NOT_AVERAGED:
+                self.sums[key] += float(value)
+                self.counts[key] += 1
+
+    def add_episode(self, success: bool) -> None:
+        """A finished online episode of the behaviour policy (exploration noise included)."""
+        self.episodes.append(bool(success))
+
+    def row(self) -> dict[str, float | int]:
+        """``train_<metric>`` means, ``explore_episodes`` and ``explore_success`` (episodes finished since
+        the last row; the success key only when there were some), then starts the next window."""
+        row: dict[str, float | int] = {f"train_{k}": self.sums[k] / self.counts[k] for k in self.sums}
+        row["explore_episodes"] = len(self.episodes)
+        if self.episodes:
+            row["explore_success"] = sum(self.episodes) / len(self.episodes)
+        self.reset()
+        return row

@@ -1,0 +1,37 @@
+"""The training columns of the eval log: means since the last row, and a CSV that takes rows of any keys."""
+
+import csv
+from types import SimpleNamespace
+
+import pytest
+
+from lerobot_o2o.rl.train_stats import TrainStats
+from lerobot_o2o.rl.trainer import Trainer
+
+
+def test_train_stats_average_each_metric_over_the_updates_that_reported_it_then_restart():
+    stats = TrainStats()
+    stats.add_update({"critic_loss": 1.0, "q_mean": -2.0, "bc_weight": 0.5})
+    stats.add_update({"critic_loss": 3.0, "q_mean": -4.0, "lambda": 0.15, "bc_weight": 0.5})
+    stats.add_episode(True)
+    stats.add_episode(False)
+    row = stats.row()
+    assert row == {
+        "train_critic_loss": 2.0,
+        "train_q_mean": -3.0,
+        "train_lambda": pytest.approx(0.15),  # one actor update in the window: its own mean
+        "explore_episodes": 2,
+        "explore_success": 0.5,
+    }
+    # the schedule's bc_weight is a column already; the next window starts empty
+    assert stats.row() == {"explore_episodes": 0}
+
+
+def test_eval_csv_has_every_rows_columns_when_rows_differ(tmp_path):
+    # a run resumed from a checkpoint written before the training columns existed
+    rows = [{"env_step": 0, "success": 0.2}, {"env_step": 1000, "success": 0.5, "train_q_mean": -3.0}]
+    Trainer._write_eval_log(SimpleNamespace(out=tmp_path, eval_rows=rows))
+    with open(tmp_path / "eval.csv") as f:
+        read = list(csv.DictReader(f))
+    assert read[0] == {"env_step": "0", "success": "0.2", "train_q_mean": ""}
+    assert read[1]["train_q_mean"] == "-3.0"
