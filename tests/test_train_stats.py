@@ -1,12 +1,11 @@
 """The training columns of the eval log: means since the last row, and a CSV that takes rows of any keys."""
 
 import csv
-from types import SimpleNamespace
 
 import pytest
 
 from lerobot_o2o.rl.train_stats import TrainStats
-from lerobot_o2o.rl.trainer import Trainer
+from lerobot_o2o.rl.trainer import write_eval_log
 
 
 def test_train_stats_average_each_metric_over_the_updates_that_reported_it_then_restart():
@@ -30,7 +29,7 @@ def test_train_stats_average_each_metric_over_the_updates_that_reported_it_then_
 def test_eval_csv_has_every_rows_columns_when_rows_differ(tmp_path):
     # a run resumed from a checkpoint written before the training columns existed
     rows = [{"env_step": 0, "success": 0.2}, {"env_step": 1000, "success": 0.5, "train_q_mean": -3.0}]
-    Trainer._write_eval_log(SimpleNamespace(out=tmp_path, eval_rows=rows))
+    write_eval_log(tmp_path, rows)
     with open(tmp_path / "eval.csv") as f:
         read = list(csv.DictReader(f))
     assert read[0] == {"env_step": "0", "success": "0.2", "train_q_mean": ""}

@@ -124,6 +124,19 @@ def resolved_config(cfg: TrainConfig) -> dict[str, Any]:
     return json.loads(json.dumps(draccus.encode(cfg), default=str))
 
 
+def write_eval_log(out: Path, rows: list[dict[str, Any]]) -> None:
+    """``eval.jsonl`` and ``eval.csv`` in ``out``, all rows so far."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "eval.jsonl", "w") as f:
+        f.writelines(json.dumps(r) + "\n" for r in rows)
+    with open(out / "eval.csv", "w", newline="") as f:
+        # the union of the rows' keys: some metrics are policy- or phase-specific, and rows written
+        # before a resume by an older version may lack the training columns
+        writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -357,25 +370,13 @@ class Trainer:
             **self.train_stats.row(),
         }
         self.eval_rows.append(row)
-        self._write_eval_log()
+        write_eval_log(self.out, self.eval_rows)
         if frames:
             self._write_video(frames, self.out / "videos" / f"eval_{self.env_steps:07d}.mp4")
         log.info("eval %s", row)
         return row
 
     # -- outputs ---------------------------------------------------------------------------------------
-    def _write_eval_log(self) -> None:
-        self.out.mkdir(parents=True, exist_ok=True)
-        with open(self.out / "eval.jsonl", "w") as f:
-            f.writelines(json.dumps(r) + "\n" for r in self.eval_rows)
-        with open(self.out / "eval.csv", "w", newline="") as f:
-            # the union of the rows' keys: some metrics are policy- or phase-specific, and rows written
-            # before a resume by an older version may lack the training columns
-            fields = list(dict.fromkeys(k for r in self.eval_rows for k in r))
-            writer = csv.DictWriter(f, fieldnames=fields)
-            writer.writeheader()
-            writer.writerows(self.eval_rows)
-
     def _write_video(self, frames: list[np.ndarray], path: Path) -> None:
         import imageio.v2 as imageio
 
