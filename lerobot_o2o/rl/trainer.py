@@ -35,6 +35,7 @@ from lerobot.configs import PreTrainedConfig
 from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.rl.buffer import ReplayBuffer
+from lerobot_o2o.rl.curves import plot_learning_curve
 from lerobot_o2o.rl.evaluate import evaluate
 from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
@@ -447,36 +448,9 @@ class Trainer:
         return final
 
     def plot(self) -> Path:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        steps = [r["env_step"] for r in self.eval_rows]
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        ax.plot(steps, [100 * r["success"] for r in self.eval_rows], marker="o", label="success (final step)")
-        ax.plot(
-            steps,
-            [100 * r["success_any"] for r in self.eval_rows],
-            marker=".",
-            lw=0.8,
-            label="success (any step)",
-        )
-        ax.plot(steps, [100 * r["bc_weight"] for r in self.eval_rows], "--", label="bc_weight x100")
-        ax.plot(
-            steps, [100 * r["exploration_scale"] for r in self.eval_rows], ":", label="exploration_scale x100"
-        )
-        trans = getattr(self.policy.config, "transition_steps", 0)
-        if trans:
-            ax.axvspan(0, trans, color="grey", alpha=0.15, label="transition")
         title = f"{self.policy.config.type} {self.cfg.task}"
-        ax.set(xlabel="online env steps", ylabel="%", ylim=(-5, 105), title=title)
-        ax.legend(fontsize=7, loc="lower right")
-        fig.tight_layout()
-        path = self.out / "learning_curve.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        return path
+        trans = getattr(self.policy.config, "transition_steps", 0)
+        return plot_learning_curve(self.eval_rows, self.out / "learning_curve.png", title, trans)
 
     def close(self) -> None:
         self.env.close()
