@@ -261,9 +261,10 @@ def test_resume_with_a_changed_config_is_refused(tmp_path):
 
     cfg = small_config(tmp_path / "run")
     train(cfg)
-    cfg.resume, cfg.batch_size = True, 64
-    with pytest.raises(ValueError, match="the config changed \\(batch_size\\)"):
+    cfg.resume, cfg.batch_size, cfg.policy.alpha = True, 64, 1.0
+    with pytest.raises(ValueError, match=r"the config changed \(batch_size, policy\.alpha\)"):
         train(cfg)
+    assert json.loads((tmp_path / "run" / "train_config.json").read_text())["batch_size"] == 32  # kept
 
 
 def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tmp_path):
@@ -288,6 +289,35 @@ def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tm
     cfg.online_steps, cfg.batch_size = 120, 64
     with pytest.raises(ValueError, match="the config changed \\(batch_size\\)"):
         train(cfg)
+
+
+def test_branch_starts_a_new_run_from_another_runs_checkpoint_with_changed_settings(smoke_run, tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    source_rows = (smoke_run / "eval.jsonl").read_text()
+    cfg = small_config(tmp_path / "branch", branch_from=str(smoke_run))
+    cfg.online_steps, cfg.eval.every, cfg.policy.alpha = 90, 15, 1.0
+    out = train(cfg)
+    branch = json.loads((out / "branch.json").read_text())
+    assert branch["from"] == str(smoke_run / "checkpoint") and branch["env_step"] == 60
+    assert branch["changed"] == {"online_steps": [60, 90], "policy.alpha": [1.5, 1.0], "eval.every": [30, 15]}
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60, 75, 90]  # the source's log, then the branch's
+    assert rows[-1]["update"] == 20 + 90  # the schedule and the networks continue from the source
+    assert (smoke_run / "eval.jsonl").read_text() == source_rows  # the source run is left as it was
+
+    cfg = small_config(tmp_path / "too_short", branch_from=str(smoke_run))
+    with pytest.raises(ValueError, match="at online step 60: pass --online_steps above it"):
+        train(cfg)
+    cfg = small_config(tmp_path / "wider", branch_from=str(smoke_run))
+    cfg.online_steps, cfg.policy.hidden_dims = 90, [64, 64]
+    with pytest.raises(
+        ValueError, match=r"do not fit this config \(changed: online_steps, policy\.hidden_dims\)"
+    ):
+        train(cfg)
+    assert not (tmp_path / "wider" / "train_config.json").exists()  # a refused branch leaves nothing behind
+    with pytest.raises(FileNotFoundError, match=r"no trainer_state\.pt"):
+        train(small_config(tmp_path / "none", branch_from=str(tmp_path / "nowhere")))
 
 
 def test_existing_output_dir_needs_resume(tmp_path):

@@ -91,6 +91,11 @@ class TrainConfig:
     # allowed, the replay buffer grows to fit, the schedule and the eval log go on. Implies --resume.
     extend: bool = False
     init_from: str | None = None  # start from a lerobot-train checkpoint (pretrained_model folder)
+    # Start a new run (in output_dir) from another run's checkpoint: its policy, optimizer, replay buffer,
+    # schedule step, RNG states and eval log so far, then this config. Compares online variants from one
+    # offline phase (a pixel fine-tune's is ~30 min on CPU); the fields that differ go to branch.json.
+    # A run directory or its checkpoint/ folder; copy it first if that run is still writing checkpoints.
+    branch_from: str | None = None
     log_every: int = 500  # updates between training-metric log lines
     # torch intra-op threads. 1 by default: the renderer shares the two cores, and with one other CPU-bound
     # process an update took 19.0 ms on 2 threads vs 8.4 ms on 1 (idle: 4.8 vs 7.4; benchmarks/torch_threads.py).
@@ -403,14 +408,31 @@ class Trainer:
         np.savez(tmp / "buffer.npz", **self.buffer.state_dict())
         replace_dir(tmp, ckpt)
 
-    def load_checkpoint(self) -> None:
-        ckpt = self.out / "checkpoint"
+    def load_checkpoint(self, ckpt: Path | None = None) -> dict[str, list[Any]]:
+        """Continue from ``ckpt`` (default: this run's own checkpoint, which must have the same config).
+
+        With ``cfg.branch_from`` any field may differ (returned as {dotted field: [then, now]}) as long as
+        the weights and the buffer fit; otherwise only ``online_steps`` under ``--extend``.
+        """
+        branching = ckpt is not None
+        ckpt = ckpt if branching else self.out / "checkpoint"
         state = torch.load(ckpt / "trainer_state.pt", weights_only=False)
         defaults = resolved_config(TrainConfig(policy=type(self.cfg.policy)()))
         saved = _current_defaults(state["config"], defaults)
         now = _current_defaults(resolved_config(self.cfg), defaults)
-        ignored = {"resume", "extend"}
-        changed = sorted(k for k in set(saved) | set(now) if k not in ignored and saved.get(k) != now.get(k))
+        ignored = {"resume", "extend", "branch_from"} | ({"output_dir"} if branching else set())
+        diff = {k: v for k, v in _changed_fields(saved, now).items() if k.split(".")[0] not in ignored}
+        changed = sorted(diff)
+        if branching:
+            if self.cfg.online_steps <= state["env_steps"]:
+                raise ValueError(
+                    f"--branch_from {ckpt} is at online step {state['env_steps']}: pass --online_steps above it "
+                    f"(got {self.cfg.online_steps})"
+                )
+            log.info(
+                "branching from %s at env step %d; changed: %s", ckpt, state["env_steps"], diff or "none"
+            )
+            changed = []
         if self.cfg.extend and "online_steps" in changed:
             if self.cfg.online_steps <= state["env_steps"]:
                 raise ValueError(
@@ -428,7 +450,13 @@ class Trainer:
             )
         from safetensors.torch import load_file
 
-        self.policy.load_state_dict(load_file(ckpt / "policy" / "model.safetensors"))
+        try:
+            self.policy.load_state_dict(load_file(ckpt / "policy" / "model.safetensors"))
+        except RuntimeError as err:  # only reachable when branching: a resume refuses any change earlier
+            raise ValueError(
+                f"the weights in {ckpt} do not fit this config (changed: {', '.join(sorted(diff))}): a branch "
+                f"may change training settings, not the networks' shapes or inputs. {str(err)[:300]}"
+            ) from err
         self.optimizer.load_state_dict(state["optimizer"])
         with np.load(ckpt / "buffer.npz") as buffer:
             self.buffer.load_state_dict(dict(buffer))
@@ -436,6 +464,7 @@ class Trainer:
         self.eval_rows = state["eval_rows"]
         _set_rng_state(self.rng, state["rng"])
         log.info("resumed from %s at update %d, env step %d", ckpt, self.t, self.env_steps)
+        return diff
 
     def save_final(self) -> Path:
         final = self.out / "policy"
@@ -470,6 +499,18 @@ def _current_defaults(config: dict[str, Any], defaults: dict[str, Any]) -> dict[
     return out
 
 
+def _changed_fields(then: dict[str, Any], now: dict[str, Any], prefix: str = "") -> dict[str, list[Any]]:
+    """{dotted field: [then, now]} for every leaf that differs (e.g. ``policy.lr``)."""
+    out: dict[str, list[Any]] = {}
+    for key in dict.fromkeys([*then, *now]):
+        a, b = then.get(key), now.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out |= _changed_fields(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out[f"{prefix}{key}"] = [a, b]
+    return out
+
+
 def _fill_missing(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
     out = {k: v for k, v in defaults.items() if k not in config}
     for key, value in config.items():
@@ -477,6 +518,13 @@ def _fill_missing(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str,
         both_dicts = isinstance(value, dict) and isinstance(default, dict)
         out[key] = _fill_missing(value, default) if both_dicts else value
     return out
+
+
+def _checkpoint_dir(path: Path) -> Path:
+    for ckpt in (path, path / "checkpoint"):
+        if (ckpt / "trainer_state.pt").is_file():
+            return ckpt
+    raise FileNotFoundError(f"--branch_from {path}: no trainer_state.pt there or in its checkpoint/ folder")
 
 
 def train(cfg: TrainConfig) -> Path:
@@ -490,13 +538,23 @@ def train(cfg: TrainConfig) -> Path:
         raise FileNotFoundError(
             f"nothing to resume in {out} (no checkpoint/): drop --resume to start a new run"
         )
+    source = None if cfg.resume or not cfg.branch_from else _checkpoint_dir(Path(cfg.branch_from))
+    if source is not None and cfg.init_from:
+        raise ValueError(
+            "pass --branch_from or --init_from, not both: a branch takes the source run's policy"
+        )
     out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(cfg)
-    write_json(out / "train_config.json", resolved_config(cfg))
     if cfg.resume:
         trainer.load_checkpoint()
+    elif source is not None:
+        changes = trainer.load_checkpoint(source)
+        branch = {"from": str(source), "env_step": trainer.env_steps, "update": trainer.t, "changed": changes}
+        write_json(out / "branch.json", branch)
     else:
         trainer.load_demos()
+    # after the checks above: a refused resume or branch leaves the run's config as it was
+    write_json(out / "train_config.json", resolved_config(cfg))
     start, started_at = time.perf_counter(), trainer.env_steps  # > 0 when resumed or extended
     trainer.run_offline()
     if trainer.env_steps == 0 and not any(r["env_step"] == 0 for r in trainer.eval_rows):
