@@ -206,3 +206,45 @@ def test_bf16_autocast_encoder_stays_close_to_float32_and_keeps_the_map_crop_ide
         dict(zip([f"observation.images.{c}" for c in CAMERAS], images.split(3, dim=1), strict=True))
     ).sum().backward()
     assert fast.encoder.convs[0].weight.grad.dtype == torch.float32
+
+
+def test_anchor_frozen_encoder_keeps_the_anchors_targets_when_the_encoder_moves(tmp_path):
+    policy = pixel_policy(tmp_path, anchor_frozen_encoder=True, policy_delay=1, offline_steps=10)
+    plain = pixel_policy(tmp_path / "plain", policy_delay=1, offline_steps=10)
+    assert plain.encoder_offline is None and plain.anchor_action(replay_batch(plain)) is None
+    b = replay_batch(policy)
+    b.is_demo[:] = False  # online transitions: the BC target is the anchor's action
+    offline_encoder = {k: v.clone() for k, v in policy.encoder.state_dict().items()}
+    with torch.no_grad():
+        policy.encoder.encoder.fc.weight.mul_(0.5)  # the critic moved the encoder during the offline phase
+    target = policy.anchor_action(b)  # the first online use freezes the current actor and encoder
+    assert policy.anchor_set
+    for k, v in policy.encoder_offline.state_dict().items():
+        torch.testing.assert_close(v, policy.encoder.state_dict()[k])
+    assert not torch.equal(policy.encoder_offline.encoder.fc.weight, offline_encoder["encoder.fc.weight"])
+    optimizer = policy.make_optimizer()
+    for _ in range(5):  # online updates train the encoder through the critic ...
+        loss, _ = policy.rl_loss(b, t=20)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        policy.update()
+    assert not torch.equal(policy.encoder.encoder.fc.weight, policy.encoder_offline.encoder.fc.weight)
+    torch.testing.assert_close(policy.anchor_action(b), target)  # ... and the anchor's targets stay
+    # the BC term measures the actor against exactly those targets
+    torch.manual_seed(3)
+    obs, _ = policy.replay_observations(b)
+    expected = ((policy.actor(obs) - target) ** 2).mean()
+    torch.manual_seed(3)
+    _, info = policy.rl_loss(b, t=20)
+    assert info["bc_mse"] == pytest.approx(expected.item(), rel=1e-5)
+    # saved with the policy; a checkpoint without the copy (written with the option off) still loads
+    policy.save_pretrained(tmp_path / "saved")
+    loaded = O2OTD3Policy.from_pretrained(tmp_path / "saved")
+    torch.testing.assert_close(loaded.anchor_action(b), target)
+    plain.save_pretrained(tmp_path / "plain_saved")
+    config = O2OTD3Config.from_pretrained(tmp_path / "plain_saved")
+    config.anchor_frozen_encoder = True
+    branched = O2OTD3Policy.from_pretrained(tmp_path / "plain_saved", config=config)
+    for k, v in branched.encoder_offline.state_dict().items():
+        torch.testing.assert_close(v, plain.encoder.state_dict()[k])

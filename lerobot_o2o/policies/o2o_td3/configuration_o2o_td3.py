@@ -70,6 +70,11 @@ class O2OTD3Config(FeaturePolicyConfig):
     # action-gradient off the demos rules there, and final success fell 95% -> 5%. The anchor fades with
     # bc_weight(t) like the BC term itself. False = the paper's BC target (with bc_on_demos_only: demos only).
     anchor_offline_actor: bool = True
+    # Deviation (pixels with finetune_encoder only; experimental, benchmarks/anchor_drift.py): the anchor reads a
+    # frozen copy of the end-of-offline encoder (centre crop). Otherwise its input is the encoder the critic
+    # keeps training online, so its frozen weights meet features they were never trained on and its BC
+    # targets drift with the encoder. False = the anchor reads the current encoder.
+    anchor_frozen_encoder: bool = False
     # Deviation (HER's DDPG on these Fetch tasks, Plappert et al. 2018): penalty on the actor's squared
     # action. A ReLU critic is piecewise linear in the action, so off the data its maximum sits at a corner
     # of the action box; the penalty keeps the actor from running there. 0 = the paper.

@@ -46,6 +46,10 @@ class O2OTD3Policy(FeaturePolicy):
         if config.anchor_offline_actor:
             self.actor_offline = copy.deepcopy(self.actor).requires_grad_(False)
             self.register_buffer("anchor_set", torch.zeros((), dtype=torch.bool))
+        # ... and, with anchor_frozen_encoder, the end-of-offline encoder it reads (set with the anchor).
+        self.encoder_offline = None
+        if self.actor_offline is not None and config.anchor_frozen_encoder and self.stores_encoder_input:
+            self.encoder_offline = copy.deepcopy(self.encoder).requires_grad_(False)
         # Critic updates so far (saved with the policy: policy_delay counts across a resume).
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
         # Set by td3_loss, read by update(): whether this update trained the actor (soft-update the targets),
@@ -53,6 +57,16 @@ class O2OTD3Policy(FeaturePolicy):
         self._actor_updated = True
         self._copy_actor_target = False
         self.schedule = config.schedule
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        if self.encoder_offline is not None and not any(k.startswith("encoder_offline.") for k in state_dict):
+            # a checkpoint written without anchor_frozen_encoder (a branch from a run without it): the copy
+            # starts as the checkpoint's encoder, which is the end-of-offline one until the anchor is set
+            copies = {
+                f"encoder_offline.{k[8:]}": v for k, v in state_dict.items() if k.startswith("encoder.")
+            }
+            state_dict = {**state_dict, **copies}
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)
 
     # -- acting ------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -78,9 +92,31 @@ class O2OTD3Policy(FeaturePolicy):
     def make_optimizer(self) -> torch.optim.Optimizer:
         return self.config.get_optimizer_preset().build(self.get_optim_params())
 
+    @torch.no_grad()
+    def freeze_anchor(self) -> None:
+        """At the first online update: the end-of-offline actor (and its encoder) become the anchor."""
+        if self.actor_offline is None or self.anchor_set:
+            return
+        self.actor_offline.load_state_dict(self.actor.state_dict())
+        if self.encoder_offline is not None:
+            self.encoder_offline.load_state_dict(self.encoder.state_dict())
+        self.anchor_set.fill_(True)
+
+    @torch.no_grad()
+    def anchor_action(self, b: Batch) -> Tensor | None:
+        """The anchor's action on a replay batch through the frozen end-of-offline encoder (centre crop), or
+        None where the anchor reads the batch's own features (``anchor_frozen_encoder`` off)."""
+        if self.encoder_offline is None:
+            return None
+        self.freeze_anchor()
+        features = self.encoder_offline.encode_maps(b.obs_frames, self.config.frozen_conv_layers)
+        return self.actor_offline(torch.cat([features, b.obs], dim=-1))
+
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
         obs, next_obs = self.replay_observations(b)
+        offline = t <= self.config.offline_steps
+        actor_step = update_actor and int(self.num_updates) % self.config.policy_delay == 0
         return self.td3_loss(
             obs,
             b.action,
@@ -91,7 +127,8 @@ class O2OTD3Policy(FeaturePolicy):
             is_demo=b.is_demo,
             update_actor=update_actor,
             discount=b.discount,
-            offline=t <= self.config.offline_steps,
+            offline=offline,
+            anchor_action=self.anchor_action(b) if actor_step and not offline else None,
         )
 
     def schedule_values(self, t: int) -> dict[str, float | str]:
@@ -118,6 +155,7 @@ class O2OTD3Policy(FeaturePolicy):
         update_actor: bool = True,
         discount: Tensor | None = None,
         offline: bool = False,
+        anchor_action: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
@@ -127,6 +165,8 @@ class O2OTD3Policy(FeaturePolicy):
         ``update_actor=False`` trains the critics alone (the trainer's critic warm-up). ``discount`` (B,)
         replaces gamma per sample for n-step targets (gamma^k; ``reward`` then sums the k rewards).
         ``offline`` with ``offline_objective="bc"``: the actor clones the demos and the critics do not learn.
+        ``anchor_action`` (B, A): the anchor's BC target at online transitions when it is not read from ``obs``
+        (:meth:`anchor_action`).
         """
         cfg = self.config
         if offline and cfg.offline_objective == "bc":
@@ -158,11 +198,9 @@ class O2OTD3Policy(FeaturePolicy):
             lam = cfg.alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
             sq = ((pi - action) ** 2).mean(dim=-1)
             if self.actor_offline is not None and not offline and is_demo is not None:
-                if not self.anchor_set:  # the first online update: freeze the end-of-offline actor
-                    self.actor_offline.load_state_dict(self.actor.state_dict())
-                    self.anchor_set.fill_(True)
+                self.freeze_anchor()  # the first online update: freeze the end-of-offline actor
                 with torch.no_grad():
-                    anchor = self.actor_offline(obs)
+                    anchor = self.actor_offline(obs) if anchor_action is None else anchor_action
                 sq = torch.where(is_demo, sq, ((pi - anchor) ** 2).mean(dim=-1))
                 bc = sq.mean()
             elif cfg.bc_on_demos_only and is_demo is not None:
