@@ -296,11 +296,18 @@ def test_branch_starts_a_new_run_from_another_runs_checkpoint_with_changed_setti
 
     source_rows = (smoke_run / "eval.jsonl").read_text()
     cfg = small_config(tmp_path / "branch", branch_from=str(smoke_run))
-    cfg.online_steps, cfg.eval.every, cfg.policy.alpha = 90, 15, 1.0
+    cfg.online_steps, cfg.eval.every, cfg.policy.alpha, cfg.policy.lr = 90, 15, 1.0, 1e-4
     out = train(cfg)
     branch = json.loads((out / "branch.json").read_text())
     assert branch["from"] == str(smoke_run / "checkpoint") and branch["env_step"] == 60
-    assert branch["changed"] == {"online_steps": [60, 90], "policy.alpha": [1.5, 1.0], "eval.every": [30, 15]}
+    assert branch["changed"] == {
+        "online_steps": [60, 90],
+        "policy.lr": [3e-4, 1e-4],
+        "policy.alpha": [1.5, 1.0],
+        "eval.every": [30, 15],
+    }
+    state = torch.load(out / "checkpoint" / "trainer_state.pt", weights_only=False)
+    assert state["optimizer"]["param_groups"][0]["lr"] == 1e-4  # the branch's lr, not the source's
     rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
     assert [r["env_step"] for r in rows] == [0, 30, 60, 75, 90]  # the source's log, then the branch's
     assert rows[-1]["update"] == 20 + 90  # the schedule and the networks continue from the source

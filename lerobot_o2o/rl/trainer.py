@@ -457,7 +457,11 @@ class Trainer:
                 f"the weights in {ckpt} do not fit this config (changed: {', '.join(sorted(diff))}): a branch "
                 f"may change training settings, not the networks' shapes or inputs. {str(err)[:300]}"
             ) from err
+        settings = [{k: v for k, v in g.items() if k != "params"} for g in self.optimizer.param_groups]
         self.optimizer.load_state_dict(state["optimizer"])
+        if branching:  # keep Adam's moments, take this config's lr etc. (loading restores the saved ones)
+            for group, mine in zip(self.optimizer.param_groups, settings, strict=True):
+                group.update(mine)
         with np.load(ckpt / "buffer.npz") as buffer:
             self.buffer.load_state_dict(dict(buffer))
         self.env_steps = state["env_steps"]
