@@ -2,6 +2,7 @@
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -286,6 +287,10 @@ def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tm
     cfg.online_steps = 60
     with pytest.raises(ValueError, match="has run 90 online steps already"):
         train(cfg)
+    shutil.copytree(out, tmp_path / "moved")  # a run moved to another folder continues there
+    cfg.online_steps, cfg.output_dir = 120, str(tmp_path / "moved")
+    rows = [json.loads(line) for line in (train(cfg) / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60, 90, 120]
     cfg.online_steps, cfg.batch_size = 120, 64
     with pytest.raises(ValueError, match="the config changed \\(batch_size\\)"):
         train(cfg)
@@ -468,7 +473,6 @@ def test_pixel_mode_trains_on_frozen_encoder_features_and_reloads_without_the_en
     cfg.policy.encoder_path = str(tmp_path / "encoder")
     out = train(cfg)
     policy_dir = out / "policy"
-    import shutil
 
     shutil.rmtree(tmp_path / "encoder")  # the saved policy carries the encoder's config and weights
     policy = O2OTD3Policy.from_pretrained(policy_dir)

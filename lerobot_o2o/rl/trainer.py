@@ -420,7 +420,8 @@ class Trainer:
         defaults = resolved_config(TrainConfig(policy=type(self.cfg.policy)()))
         saved = _current_defaults(state["config"], defaults)
         now = _current_defaults(resolved_config(self.cfg), defaults)
-        ignored = {"resume", "extend", "branch_from"} | ({"output_dir"} if branching else set())
+        # output_dir: a run moved to another folder resumes there (its checkpoint is read from self.out)
+        ignored = {"resume", "extend", "branch_from", "output_dir"}
         diff = {k: v for k, v in _changed_fields(saved, now).items() if k.split(".")[0] not in ignored}
         changed = sorted(diff)
         if branching:
