@@ -248,3 +248,15 @@ def test_anchor_frozen_encoder_keeps_the_anchors_targets_when_the_encoder_moves(
     branched = O2OTD3Policy.from_pretrained(tmp_path / "plain_saved", config=config)
     for k, v in branched.encoder_offline.state_dict().items():
         torch.testing.assert_close(v, plain.encoder.state_dict()[k])
+
+
+def test_finetune_encoder_online_false_stops_the_encoders_training_at_the_end_of_offline(tmp_path):
+    policy = pixel_policy(tmp_path, finetune_encoder_online=False, offline_steps=10)
+    b = replay_batch(policy)
+    for t, learns in ((10, True), (11, False)):  # the last offline update, the first online one
+        policy.zero_grad(set_to_none=True)
+        loss, _ = policy.rl_loss(b, t=t)
+        loss.backward()
+        grads = [p.grad for p in policy.encoder.parameters() if p.requires_grad]
+        assert all((g is not None) == learns for g in grads)
+        assert all(p.grad is not None for p in policy.critic.parameters())  # the critics learn in both

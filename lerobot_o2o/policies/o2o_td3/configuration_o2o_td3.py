@@ -75,6 +75,11 @@ class O2OTD3Config(FeaturePolicyConfig):
     # keeps training online, so its frozen weights meet features they were never trained on and its BC
     # targets drift with the encoder. False = the anchor reads the current encoder.
     anchor_frozen_encoder: bool = False
+    # Experimental (pixels with finetune_encoder only): false stops the critic's gradient into the encoder in
+    # lerobot-o2o-train's online updates, so actor and critics read the end-of-offline encoder from then on.
+    # It separates the encoder's online drift from the critic's takeover at the hand-over. True = fine-tune
+    # throughout (FERM's way).
+    finetune_encoder_online: bool = True
     # Deviation (HER's DDPG on these Fetch tasks, Plappert et al. 2018): penalty on the actor's squared
     # action. A ReLU critic is piecewise linear in the action, so off the data its maximum sits at a corner
     # of the action box; the penalty keeps the actor from running there. 0 = the paper.

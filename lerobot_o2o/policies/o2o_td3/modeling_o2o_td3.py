@@ -114,8 +114,11 @@ class O2OTD3Policy(FeaturePolicy):
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
-        obs, next_obs = self.replay_observations(b)
         offline = t <= self.config.offline_steps
+        with torch.set_grad_enabled(
+            torch.is_grad_enabled() and (offline or self.config.finetune_encoder_online)
+        ):
+            obs, next_obs = self.replay_observations(b)
         actor_step = update_actor and int(self.num_updates) % self.config.policy_delay == 0
         return self.td3_loss(
             obs,
