@@ -57,6 +57,7 @@ def main() -> None:
     from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
     from lerobot_o2o.rl.evaluate import evaluate
     from lerobot_o2o.rl.observations import Featurizer
+    from lerobot_o2o.utils.io import write_json
 
     dataset = LeRobotDataset(args.repo_id, root=args.dataset_root, video_backend="pyav")
 
@@ -125,11 +126,8 @@ def main() -> None:
         print(json.dumps(row), flush=True)
 
     out = ROOT / "benchmarks" / "results" / "reach" / "anchor_drift" / f"{args.name}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"command": " ".join(sys.argv), "episodes": args.episodes, "eval_seed": args.eval_seed}
-    tmp = out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({**meta, "rows": rows}, indent=2) + "\n")
-    tmp.replace(out)
+    write_json(out, {**meta, "rows": rows})  # written beside and renamed: never half-written
     print(out)
 
 

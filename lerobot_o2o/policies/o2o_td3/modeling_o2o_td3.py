@@ -92,6 +92,10 @@ class O2OTD3Policy(FeaturePolicy):
     def make_optimizer(self) -> torch.optim.Optimizer:
         return self.config.get_optimizer_preset().build(self.get_optim_params())
 
+    def is_actor_step(self, update_actor: bool = True) -> bool:
+        """Whether this update trains the actor: TD3's delayed policy update (every ``policy_delay``)."""
+        return update_actor and int(self.num_updates) % self.config.policy_delay == 0
+
     @torch.no_grad()
     def freeze_anchor(self) -> None:
         """At the first online update: the end-of-offline actor (and its encoder) become the anchor."""
@@ -119,7 +123,6 @@ class O2OTD3Policy(FeaturePolicy):
             torch.is_grad_enabled() and (offline or self.config.finetune_encoder_online)
         ):
             obs, next_obs = self.replay_observations(b)
-        actor_step = update_actor and int(self.num_updates) % self.config.policy_delay == 0
         return self.td3_loss(
             obs,
             b.action,
@@ -131,7 +134,7 @@ class O2OTD3Policy(FeaturePolicy):
             update_actor=update_actor,
             discount=b.discount,
             offline=offline,
-            anchor_action=self.anchor_action(b) if actor_step and not offline else None,
+            anchor_action=self.anchor_action(b) if self.is_actor_step(update_actor) and not offline else None,
         )
 
     def schedule_values(self, t: int) -> dict[str, float | str]:
@@ -191,7 +194,7 @@ class O2OTD3Policy(FeaturePolicy):
             info["conservative_gap"] = gap.item()
         loss = critic_loss
 
-        self._actor_updated = update_actor and int(self.num_updates) % cfg.policy_delay == 0
+        self._actor_updated = self.is_actor_step(update_actor)
         if self._actor_updated:
             obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (FERM/CURL/DrQ)
             pi = self.actor(obs)
