@@ -332,6 +332,25 @@ def test_branch_starts_a_new_run_from_another_runs_checkpoint_with_changed_setti
         train(small_config(tmp_path / "none", branch_from=str(tmp_path / "nowhere")))
 
 
+def test_the_end_of_offline_checkpoint_is_kept_and_online_variants_branch_from_it(smoke_run, tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    kept = smoke_run / "offline_checkpoint"
+    state = torch.load(kept / "trainer_state.pt", weights_only=False)
+    assert state["env_steps"] == 0 and [r["env_step"] for r in state["eval_rows"]] == [0]
+    cfg = small_config(tmp_path / "variant", branch_from=str(kept))
+    cfg.online_steps, cfg.policy.n_step = 30, 3
+    out = train(cfg)
+    branch = json.loads((out / "branch.json").read_text())
+    assert branch["env_step"] == 0 and branch["update"] == 20
+    assert branch["changed"] == {"online_steps": [60, 30], "policy.n_step": [1, 3]}
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30]
+    source = [json.loads(line) for line in (smoke_run / "eval.jsonl").read_text().splitlines()]
+    assert rows[0] == source[0]  # the same offline phase, not a new one
+    assert not (out / "offline_checkpoint").exists()  # a branch's offline phase is its source's
+
+
 def test_existing_output_dir_needs_resume(tmp_path):
     from lerobot_o2o.rl.trainer import train
 

@@ -10,7 +10,7 @@ Evaluation (deterministic, fixed seeds) runs after the offline phase and every `
 row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step and what training did since the
 last row (``train_*`` means of the update metrics, the behaviour policy's ``explore_success``;
 ``rl/train_stats.py``). ``checkpoint/`` holds everything needed to continue (policy, optimizer, buffer,
-schedule step, RNG states); ``--resume=true`` continues a killed run, ``--extend=true --online_steps=N`` a
+schedule step, RNG states), ``offline_checkpoint/`` the same at the end of the offline phase (for ``--branch_from``); ``--resume=true`` continues a killed run, ``--extend=true --online_steps=N`` a
 finished one to a larger budget. The final policy is saved in LeRobot format under ``policy/``
 (``from_pretrained``-loadable).
 """
@@ -85,6 +85,9 @@ class TrainConfig:
     # env steps between checkpoints online; updates between them offline (a pixel fine-tune's offline phase
     # is ~25 min on CPU: a kill there must not lose it); and one at the end of the offline phase
     checkpoint_every: int = 2000
+    # Keep a copy of the end-of-offline checkpoint in offline_checkpoint/ (checkpoint/ moves on with the
+    # run): --branch_from=RUN/offline_checkpoint then tries online variants without redoing the offline phase.
+    keep_offline_checkpoint: bool = True
     output_dir: str = "outputs/train/o2o_reach"  # results, checkpoint, final policy
     resume: bool = False  # continue the run in output_dir from its checkpoint
     # Continue a finished (or killed) run to a larger --online_steps: the budget is the one config change
@@ -408,6 +411,15 @@ class Trainer:
         np.savez(tmp / "buffer.npz", **self.buffer.state_dict())
         replace_dir(tmp, ckpt)
 
+    def keep_offline_checkpoint(self) -> Path:
+        """Copy checkpoint/ (just written at the end of the offline phase) to offline_checkpoint/, atomically."""
+        kept = self.out / "offline_checkpoint"
+        tmp = partial_path(kept)
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.copytree(self.out / "checkpoint", tmp)
+        replace_dir(tmp, kept)
+        return kept
+
     def load_checkpoint(self, ckpt: Path | None = None) -> dict[str, list[Any]]:
         """Continue from ``ckpt`` (default: this run's own checkpoint, which must have the same config).
 
@@ -565,6 +577,9 @@ def train(cfg: TrainConfig) -> Path:
     if trainer.env_steps == 0 and not any(r["env_step"] == 0 for r in trainer.eval_rows):
         trainer.evaluate()  # the end of the offline phase: must keep what the demos teach
         trainer.save_checkpoint()
+    at_offline_end = trainer.env_steps == 0 and (out / "checkpoint").exists()  # (a branch at step 0: no copy)
+    if cfg.keep_offline_checkpoint and at_offline_end and not (out / "offline_checkpoint").exists():
+        trainer.keep_offline_checkpoint()  # here, not above: a kill between the two writes resumes to this
     trainer.run_online()
     trainer.save_checkpoint()
     final = trainer.save_final()
