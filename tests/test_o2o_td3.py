@@ -351,6 +351,20 @@ def test_the_end_of_offline_checkpoint_is_kept_and_online_variants_branch_from_i
     assert not (out / "offline_checkpoint").exists()  # a branch's offline phase is its source's
 
 
+def test_a_run_killed_before_keeping_its_offline_checkpoint_keeps_it_on_resume(smoke_run, tmp_path):
+    import shutil
+
+    from lerobot_o2o.rl.trainer import train
+
+    # the state of a run killed right after writing its end-of-offline checkpoint/, before the copy
+    shutil.copytree(smoke_run / "offline_checkpoint", tmp_path / "killed" / "checkpoint")
+    out = train(small_config(tmp_path / "killed", resume=True))
+    kept = torch.load(out / "offline_checkpoint" / "trainer_state.pt", weights_only=False)
+    assert kept["env_steps"] == 0
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60]  # the offline phase is not rerun
+
+
 def test_existing_output_dir_needs_resume(tmp_path):
     from lerobot_o2o.rl.trainer import train
 

@@ -10,8 +10,9 @@ Evaluation (deterministic, fixed seeds) runs after the offline phase and every `
 row of ``eval.jsonl`` / ``eval.csv`` carries the schedule values at that step and what training did since the
 last row (``train_*`` means of the update metrics, the behaviour policy's ``explore_success``;
 ``rl/train_stats.py``). ``checkpoint/`` holds everything needed to continue (policy, optimizer, buffer,
-schedule step, RNG states), ``offline_checkpoint/`` the same at the end of the offline phase (for ``--branch_from``); ``--resume=true`` continues a killed run, ``--extend=true --online_steps=N`` a
-finished one to a larger budget. The final policy is saved in LeRobot format under ``policy/``
+schedule step, RNG states), ``offline_checkpoint/`` the same at the end of the offline phase (for
+``--branch_from``); ``--resume=true`` continues a killed run, ``--extend=true --online_steps=N`` a finished
+one to a larger budget. The final policy is saved in LeRobot format under ``policy/``
 (``from_pretrained``-loadable).
 """
 
