@@ -260,3 +260,16 @@ def test_finetune_encoder_online_false_stops_the_encoders_training_at_the_end_of
         grads = [p.grad for p in policy.encoder.parameters() if p.requires_grad]
         assert all((g is not None) == learns for g in grads)
         assert all(p.grad is not None for p in policy.critic.parameters())  # the critics learn in both
+
+
+def test_freeze_encoder_in_transition_stops_the_encoders_training_only_while_bc_fades(tmp_path):
+    policy = pixel_policy(tmp_path, freeze_encoder_in_transition=True, offline_steps=10, transition_steps=4)
+    b = replay_batch(policy)
+    # the last offline update, the transition (bc_weight 0.75 ... 0.25), then bc_weight 0 and after
+    for t, learns in ((10, True), (11, False), (13, False), (14, True), (20, True)):
+        policy.zero_grad(set_to_none=True)
+        loss, _ = policy.rl_loss(b, t=t)
+        loss.backward()
+        grads = [p.grad for p in policy.encoder.parameters() if p.requires_grad]
+        assert grads and all((g is not None) == learns for g in grads), t
+        assert all(p.grad is not None for p in policy.critic.parameters())

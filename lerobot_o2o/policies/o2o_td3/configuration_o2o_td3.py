@@ -80,6 +80,12 @@ class O2OTD3Config(FeaturePolicyConfig):
     # It separates the encoder's online drift from the critic's takeover at the hand-over. True = fine-tune
     # throughout (FERM's way).
     finetune_encoder_online: bool = True
+    # Deviation (pixels with finetune_encoder; measured, benchmarks/results/reach/handover_pixels/): the critic's
+    # gradient stops at the encoder inside the transition (0 < t - N_off < D_trans) and fine-tuning resumes once
+    # bc_weight is 0. The actor is cloned on features the critic keeps reshaping: with fine-tuning throughout,
+    # success fell 20% -> 0% by f = 0.6 with the BC term intact; frozen, it held 20-25% down to f = 0.125.
+    # False = fine-tune throughout (FERM's way).
+    freeze_encoder_in_transition: bool = False
     # Deviation (HER's DDPG on these Fetch tasks, Plappert et al. 2018): penalty on the actor's squared
     # action. A ReLU critic is piecewise linear in the action, so off the data its maximum sits at a corner
     # of the action box; the penalty keeps the actor from running there. 0 = the paper.

@@ -118,10 +118,12 @@ class O2OTD3Policy(FeaturePolicy):
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
-        offline = t <= self.config.offline_steps
-        with torch.set_grad_enabled(
-            torch.is_grad_enabled() and (offline or self.config.finetune_encoder_online)
-        ):
+        cfg, offline = self.config, t <= self.config.offline_steps
+        in_transition = self.schedule.phase(t) == "transition"
+        finetune = offline or (
+            cfg.finetune_encoder_online and not (cfg.freeze_encoder_in_transition and in_transition)
+        )
+        with torch.set_grad_enabled(torch.is_grad_enabled() and finetune):
             obs, next_obs = self.replay_observations(b)
         return self.td3_loss(
             obs,
