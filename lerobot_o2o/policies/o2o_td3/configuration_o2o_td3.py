@@ -80,10 +80,11 @@ class O2OTD3Config(FeaturePolicyConfig):
     # It separates the encoder's online drift from the critic's takeover at the hand-over. True = fine-tune
     # throughout (FERM's way).
     finetune_encoder_online: bool = True
-    # Deviation (pixels with finetune_encoder; measured, benchmarks/results/reach/handover_pixels/): the critic's
+    # Experimental (pixels with finetune_encoder; benchmarks/results/reach/handover_pixels/): the critic's
     # gradient stops at the encoder inside the transition (0 < t - N_off < D_trans) and fine-tuning resumes once
     # bc_weight is 0. The actor is cloned on features the critic keeps reshaping: with fine-tuning throughout,
-    # success fell 20% -> 0% by f = 0.6 with the BC term intact; frozen, it held 20-25% down to f = 0.125.
+    # success fell 20% -> 0% by f = 0.6 with the BC term intact; frozen, it held 20-25% down to f = 0.125 (and
+    # with alpha 0.01, no q_scale_floor, to f = 0), though plain TD3 lost it after f = 0 all the same.
     # False = fine-tune throughout (FERM's way).
     freeze_encoder_in_transition: bool = False
     # Deviation (HER's DDPG on these Fetch tasks, Plappert et al. 2018): penalty on the actor's squared
