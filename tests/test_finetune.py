@@ -250,26 +250,25 @@ def test_anchor_frozen_encoder_keeps_the_anchors_targets_when_the_encoder_moves(
         torch.testing.assert_close(v, plain.encoder.state_dict()[k])
 
 
-def test_finetune_encoder_online_false_stops_the_encoders_training_at_the_end_of_offline(tmp_path):
-    policy = pixel_policy(tmp_path, finetune_encoder_online=False, offline_steps=10)
+def assert_encoder_learns(policy, learns_at: dict[int, bool]) -> None:
+    """One rl_loss backward per schedule time t: the encoder gets gradients exactly where learns_at[t] says,
+    the critics at every t."""
     b = replay_batch(policy)
-    for t, learns in ((10, True), (11, False)):  # the last offline update, the first online one
-        policy.zero_grad(set_to_none=True)
-        loss, _ = policy.rl_loss(b, t=t)
-        loss.backward()
-        grads = [p.grad for p in policy.encoder.parameters() if p.requires_grad]
-        assert all((g is not None) == learns for g in grads)
-        assert all(p.grad is not None for p in policy.critic.parameters())  # the critics learn in both
-
-
-def test_freeze_encoder_in_transition_stops_the_encoders_training_only_while_bc_fades(tmp_path):
-    policy = pixel_policy(tmp_path, freeze_encoder_in_transition=True, offline_steps=10, transition_steps=4)
-    b = replay_batch(policy)
-    # the last offline update, the transition (bc_weight 0.75 ... 0.25), then bc_weight 0 and after
-    for t, learns in ((10, True), (11, False), (13, False), (14, True), (20, True)):
+    for t, learns in learns_at.items():
         policy.zero_grad(set_to_none=True)
         loss, _ = policy.rl_loss(b, t=t)
         loss.backward()
         grads = [p.grad for p in policy.encoder.parameters() if p.requires_grad]
         assert grads and all((g is not None) == learns for g in grads), t
-        assert all(p.grad is not None for p in policy.critic.parameters())
+        assert all(p.grad is not None for p in policy.critic.parameters()), t
+
+
+def test_finetune_encoder_online_false_stops_the_encoders_training_at_the_end_of_offline(tmp_path):
+    policy = pixel_policy(tmp_path, finetune_encoder_online=False, offline_steps=10)
+    assert_encoder_learns(policy, {10: True, 11: False})  # the last offline update, the first online one
+
+
+def test_freeze_encoder_in_transition_stops_the_encoders_training_only_while_bc_fades(tmp_path):
+    policy = pixel_policy(tmp_path, freeze_encoder_in_transition=True, offline_steps=10, transition_steps=4)
+    # the last offline update, the transition (bc_weight 0.75 ... 0.25), then bc_weight 0 and after
+    assert_encoder_learns(policy, {10: True, 11: False, 13: False, 14: True, 20: True})

@@ -118,10 +118,10 @@ class O2OTD3Policy(FeaturePolicy):
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
-        cfg, offline = self.config, t <= self.config.offline_steps
-        in_transition = self.schedule.phase(t) == "transition"
+        cfg, phase = self.config, self.schedule.phase(t)
+        offline = phase == "offline"
         finetune = offline or (
-            cfg.finetune_encoder_online and not (cfg.freeze_encoder_in_transition and in_transition)
+            cfg.finetune_encoder_online and not (cfg.freeze_encoder_in_transition and phase == "transition")
         )
         with torch.set_grad_enabled(torch.is_grad_enabled() and finetune):
             obs, next_obs = self.replay_observations(b)
