@@ -253,6 +253,62 @@ def test_the_privileged_goal_diagnostic_feeds_the_true_goal_beside_the_features(
     assert policy.obs_dim == 16 + 10 + 6  # features + agent_pos + block/goal xyz
 
 
+@pytest.mark.slow
+def test_the_privileged_critic_reads_the_true_goal_and_the_actor_acts_without_it(tmp_path):
+    import torch
+
+    policy = run_tiny_pixel_cell(tmp_path, "o2o_privileged_critic")
+    assert policy.config.state_keys == ["observation.state", "observation.environment_state"]
+    assert policy.config.actor_state_keys == ["observation.state"]
+    assert policy.obs_dim == 16 + 10 + 6 and policy.actor_obs_dim == 16 + 10
+    assert policy.actor[0][0].in_features == 16 + 10  # the actor's first layer never sees the true state
+    assert policy.critic.q1[0].in_features == 16 + 10 + 6 + 4
+
+    images = {k: torch.rand(2, 3, 100, 100) for k in policy.config.camera_keys}
+    state = torch.randn(2, 10)
+    # acting needs no environment_state (lerobot-eval's default obs_type gives none) and ignores one given
+    action = policy.select_action({**images, "observation.state": state})
+    given = policy.select_action(
+        {**images, "observation.state": state, "observation.environment_state": torch.randn(2, 6)}
+    )
+    torch.testing.assert_close(action, given)
+    # ... while the critics do read it
+    features = policy.observation_features(
+        {**images, "observation.state": state, "observation.environment_state": torch.zeros(2, 6)}
+    )
+    moved = features.clone()
+    moved[:, -6:] += 1.0
+    assert not torch.allclose(policy.critic(features, action)[0], policy.critic(moved, action)[0])
+    torch.testing.assert_close(policy.act(features), policy.act(moved))
+
+    # lerobot-eval on the env's default observation (pixels and agent_pos, no true state) runs the policy
+    import subprocess
+    import sys
+
+    cmd = [
+        str(Path(sys.executable).parent / "lerobot-eval"),
+        f"--policy.path={tmp_path / 'runs' / 'reach' / 'o2o_privileged_critic' / 'seed0' / 'policy'}",
+        "--env.type=o2o_fetch",
+        "--env.task=reach",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--output_dir={tmp_path / 'eval'}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "'n_episodes': 1" in proc.stdout + proc.stderr
+
+
+def test_the_privileged_critic_is_refused_where_it_means_nothing():
+    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+
+    with pytest.raises(ValueError, match="privileged_critic is for pixel policies"):
+        O2OTD3Config(privileged_critic=True)
+    with pytest.raises(ValueError, match="choose one"):
+        O2OTD3Config(encoder_path="enc", privileged_critic=True, privileged_environment_state=True)
+
+
 def test_a_cell_already_running_is_refused_with_its_lock_named(tmp_path):
     from lerobot_o2o.bench.cells import run_cell
 

@@ -24,7 +24,8 @@ class O2OFetchEnvConfig(EnvConfig):
     image_size: int = 100  # square render size; CURL/FERM render 100 and crop 84
     multisampling: bool = False  # MSAA 4x: smoother edges, ~2x the render cost
     # or "state": agent_pos + block/goal xyz, nothing rendered; "pixels_agent_pos_env_state": both (a
-    # diagnostic for policies trained with privileged_environment_state)
+    # diagnostic for policies trained with privileged_environment_state; the trainer also collects it for
+    # privileged_critic, whose policies act without it)
     obs_type: str = "pixels_agent_pos"
     render_mode: str = "rgb_array"  # headless only
     features: dict[str, PolicyFeature] = field(

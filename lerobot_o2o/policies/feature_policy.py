@@ -54,6 +54,14 @@ class FeaturePolicyConfig(PreTrainedConfig):
     # goal) from what the pixel pipeline costs (crop noise, feature scale); env obs_type
     # "pixels_agent_pos_env_state" provides it at evaluation.
     privileged_environment_state: bool = False
+    # Experimental deviation (asymmetric actor-critic, Pinto et al. 2018), pixel mode only: the critics also
+    # read the true block and goal xyz (observation.environment_state) from the simulator; the actor never
+    # does, so the trained policy still acts from pixels and robot state alone (lerobot-eval needs no
+    # environment_state). Measured: from pixels the critic is what fails at the hand-over -- every pixel run
+    # lost the offline skill within 1000 steps of f = 0, with the encoder frozen or fine-tuned, while the
+    # state-observation critic kept it (handover_pixels/README.md). Training then needs the simulator's
+    # state, which a real robot does not give: a sim-only tool, labelled as such in every result.
+    privileged_critic: bool = False
     # Deviation (found by measurement, README): states are normalised with std floored at this value, in
     # the state's own units (metres, metres per step). Ten demos leave some dimensions nearly constant
     # (Reach's closed fingers: std 1e-4 and 0; their velocities 1e-4): with the raw std, physics jitter
@@ -99,6 +107,16 @@ class FeaturePolicyConfig(PreTrainedConfig):
             raise ValueError(f"frozen_conv_layers={self.frozen_conv_layers} must be >= 0")
         if not 0.0 <= self.encoder_tau <= 1.0:
             raise ValueError(f"encoder_tau={self.encoder_tau} must be in [0, 1]")
+        if self.privileged_critic and not self.uses_pixels:
+            raise ValueError(
+                "privileged_critic is for pixel policies (the state mode's actor reads environment_state "
+                "already): set encoder_path or drop privileged_critic"
+            )
+        if self.privileged_critic and self.privileged_environment_state:
+            raise ValueError(
+                "privileged_critic and privileged_environment_state both set: the first keeps the true "
+                "state from the actor, the second gives it to the actor too; choose one"
+            )
 
     def validate_features(self) -> None:
         if self.action_feature is None or tuple(self.action_feature.shape) != (4,):
@@ -124,10 +142,18 @@ class FeaturePolicyConfig(PreTrainedConfig):
         if self.uses_pixels:
             wanted = {
                 "observation.state": self.use_agent_pos,
-                "observation.environment_state": self.privileged_environment_state,
+                "observation.environment_state": self.privileged_environment_state or self.privileged_critic,
             }
             return [k for k in keys if wanted[k]]
         return keys
+
+    @property
+    def actor_state_keys(self) -> list[str]:
+        """The low-dimensional inputs the actor reads: ``state_keys`` less the critic's privileged state
+        (last in ``STATE_KEYS``, so the actor's input is a prefix of the critic's)."""
+        if self.privileged_critic:
+            return [k for k in self.state_keys if k != "observation.environment_state"]
+        return self.state_keys
 
     @property
     def camera_keys(self) -> list[str]:
@@ -188,6 +214,10 @@ class FeaturePolicy(PreTrainedPolicy):
             self.encoder_target = copy.deepcopy(self.encoder).requires_grad_(False)
         feature_dim = self.encoder.feature_dim if self.encoder is not None else 0
         self.obs_dim = feature_dim + sum(config.input_features[k].shape[0] for k in config.state_keys)
+        # The actor's input: a prefix of the critics' (all of it unless privileged_critic).
+        self.actor_obs_dim = feature_dim + sum(
+            config.input_features[k].shape[0] for k in config.actor_state_keys
+        )
         self.action_dim = config.action_feature.shape[0]
 
     def _make_encoder(self) -> nn.Module:
@@ -224,22 +254,35 @@ class FeaturePolicy(PreTrainedPolicy):
         return encoder.train(self.config.finetune_encoder)
 
     def observation_features(
-        self, batch: dict[str, Tensor], random_crop: bool = False, target: bool = False
+        self,
+        batch: dict[str, Tensor],
+        random_crop: bool = False,
+        target: bool = False,
+        actor_only: bool = False,
     ) -> Tensor:
-        """The actor's and critics' input ``(..., obs_dim)``: encoder features then normalised states.
-        ``target``: through the target encoder (fine-tuning's TD targets; the encoder itself otherwise)."""
+        """The critics' input ``(..., obs_dim)``: encoder features then normalised states (the actor reads
+        its prefix, :meth:`actor_input`). ``target``: through the target encoder (fine-tuning's TD targets;
+        the encoder itself otherwise). ``actor_only``: the actor's input alone ``(..., actor_obs_dim)``, which
+        needs no privileged state in ``batch`` (acting)."""
         parts = []
         if self.encoder is not None:
             images = {k: batch[k] for k in self.config.camera_keys}
             encoder = self.encoder_target if target and self.encoder_target is not None else self.encoder
             with torch.set_grad_enabled(torch.is_grad_enabled() and self.config.finetune_encoder):
                 parts.append(encoder(images, random_crop=random_crop))
-        return torch.cat([*parts, self.states(batch)], dim=-1)
+        keys = self.config.actor_state_keys if actor_only else self.config.state_keys
+        return torch.cat([*parts, self.states(batch, keys)], dim=-1)
 
-    def states(self, batch: dict[str, Tensor]) -> Tensor:
-        """The normalised low-dimensional inputs, clipped (``state_clip``), side by side ``(..., S)``."""
+    def actor_input(self, features: Tensor) -> Tensor:
+        """The actor's part of critic-side features (a no-op on features that are the actor's already)."""
+        return features[..., : self.actor_obs_dim]
+
+    def states(self, batch: dict[str, Tensor], keys: list[str] | None = None) -> Tensor:
+        """The normalised low-dimensional inputs (``state_keys`` unless given), clipped (``state_clip``),
+        side by side ``(..., S)``."""
         clip = self.config.state_clip
-        parts = [batch[k].clamp(-clip, clip) if clip else batch[k] for k in self.config.state_keys]
+        keys = self.config.state_keys if keys is None else keys
+        parts = [batch[k].clamp(-clip, clip) if clip else batch[k] for k in keys]
         if parts:
             return torch.cat(parts, dim=-1)
         images = batch[self.config.camera_keys[0]]  # no state inputs: an empty (..., 0)
@@ -292,7 +335,7 @@ class FeaturePolicy(PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor]) -> Tensor:
         self.eval()
-        return self.act(self.observation_features(batch))
+        return self.act(self.observation_features(batch, actor_only=True))
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:

@@ -180,11 +180,14 @@ class Trainer:
                     f"(it has {sorted(k for k in features if k.startswith('observation.images.'))})"
                 )
             keep += ["observation.state"] if pcfg.use_agent_pos else []
-            if pcfg.privileged_environment_state:
+            if pcfg.privileged_environment_state or pcfg.privileged_critic:
                 if "observation.environment_state" not in features:
+                    field_name = (
+                        "privileged_critic" if pcfg.privileged_critic else "privileged_environment_state"
+                    )
                     raise ValueError(
-                        f"privileged_environment_state needs observation.environment_state, which dataset "
-                        f"{cfg.dataset.repo_id!r} does not have"
+                        f"{field_name} needs observation.environment_state, which dataset "
+                        f"{cfg.dataset.repo_id!r} does not have (lerobot-o2o-record stores it)"
                     )
                 keep.append("observation.environment_state")
         else:
@@ -240,7 +243,9 @@ class Trainer:
             cameras = [k.removeprefix("observation.images.") for k in pcfg.camera_keys]
             size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0]
             obs_type = (
-                "pixels_agent_pos_env_state" if pcfg.privileged_environment_state else "pixels_agent_pos"
+                "pixels_agent_pos_env_state"
+                if pcfg.privileged_environment_state or pcfg.privileged_critic
+                else "pixels_agent_pos"
             )
             env = O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size, obs_type=obs_type)
         else:

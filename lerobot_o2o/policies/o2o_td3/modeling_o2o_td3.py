@@ -36,7 +36,7 @@ class O2OTD3Policy(FeaturePolicy):
 
     def __init__(self, config: O2OTD3Config, dataset_stats: Any = None, **kwargs: Any):
         super().__init__(config)
-        self.actor = nn.Sequential(mlp(self.obs_dim, self.action_dim, config.hidden_dims), nn.Tanh())
+        self.actor = nn.Sequential(mlp(self.actor_obs_dim, self.action_dim, config.hidden_dims), nn.Tanh())
         self.critic = TwinCritic(self.obs_dim, self.action_dim, config.hidden_dims, config.critic_layer_norm)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
@@ -72,7 +72,7 @@ class O2OTD3Policy(FeaturePolicy):
     @torch.no_grad()
     def act(self, features: Tensor) -> Tensor:
         """Deterministic action from features (evaluation, lerobot-eval)."""
-        return self.actor(features)
+        return self.actor(self.actor_input(features))
 
     @torch.no_grad()
     def explore(self, features: Tensor, t: int, rng: np.random.Generator) -> np.ndarray:
@@ -114,7 +114,7 @@ class O2OTD3Policy(FeaturePolicy):
             return None
         self.freeze_anchor()
         features = self.encoder_offline.encode_maps(b.obs_frames, self.config.frozen_conv_layers)
-        return self.actor_offline(torch.cat([features, b.obs], dim=-1))
+        return self.actor_offline(self.actor_input(torch.cat([features, b.obs], dim=-1)))
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
@@ -178,13 +178,13 @@ class O2OTD3Policy(FeaturePolicy):
         """
         cfg = self.config
         if offline and cfg.offline_objective == "bc":
-            bc = ((self.actor(obs) - action) ** 2).mean()
+            bc = ((self.actor(self.actor_input(obs)) - action) ** 2).mean()
             self._actor_updated = False  # the critics and their targets stay at their initialisation
             self._copy_actor_target = True  # ... the actor's target follows the cloned actor exactly
             return bc, {"bc_mse": bc.item(), "bc_weight": 1.0}
         with torch.no_grad():
             noise = (torch.randn_like(action) * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
-            next_action = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
+            next_action = (self.actor_target(self.actor_input(next_obs)) + noise).clamp(-1.0, 1.0)
             y = self.td_target(
                 reward, terminal, torch.min(*self.critic_target(next_obs, next_action)), discount
             )
@@ -199,7 +199,7 @@ class O2OTD3Policy(FeaturePolicy):
         self._actor_updated = self.is_actor_step(update_actor)
         if self._actor_updated:
             obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (FERM/CURL/DrQ)
-            pi = self.actor(obs)
+            pi = self.actor(self.actor_input(obs))
             # Q through detached critic weights: the actor loss must not move the critics.
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
             q_pi = functional_call(self.critic, frozen, (obs, pi))[0]
@@ -208,7 +208,9 @@ class O2OTD3Policy(FeaturePolicy):
             if self.actor_offline is not None and not offline and is_demo is not None:
                 self.freeze_anchor()  # the first online update: freeze the end-of-offline actor
                 with torch.no_grad():
-                    anchor = self.actor_offline(obs) if anchor_action is None else anchor_action
+                    anchor = (
+                        self.actor_offline(self.actor_input(obs)) if anchor_action is None else anchor_action
+                    )
                 sq = torch.where(is_demo, sq, ((pi - anchor) ** 2).mean(dim=-1))
                 bc = sq.mean()
             elif cfg.bc_on_demos_only and is_demo is not None:
@@ -227,7 +229,10 @@ class O2OTD3Policy(FeaturePolicy):
         n, (b, d) = self.config.conservative_actions, obs.shape
         with torch.no_grad():
             candidates = torch.cat(
-                [torch.rand(b, n, self.action_dim, device=obs.device) * 2 - 1, self.actor(obs)[:, None]],
+                [
+                    torch.rand(b, n, self.action_dim, device=obs.device) * 2 - 1,
+                    self.actor(self.actor_input(obs))[:, None],
+                ],
                 dim=1,
             )
         q1, q2 = self.critic(
