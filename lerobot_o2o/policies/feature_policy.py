@@ -57,10 +57,11 @@ class FeaturePolicyConfig(PreTrainedConfig):
     # Experimental deviation (asymmetric actor-critic, Pinto et al. 2018), pixel mode only: the critics also
     # read the true block and goal xyz (observation.environment_state) from the simulator; the actor never
     # does, so the trained policy still acts from pixels and robot state alone (lerobot-eval needs no
-    # environment_state). Measured: from pixels the critic is what fails at the hand-over -- every pixel run
-    # lost the offline skill within 1000 steps of f = 0, with the encoder frozen or fine-tuned, while the
-    # state-observation critic kept it (handover_pixels/README.md). Training then needs the simulator's
-    # state, which a real robot does not give: a sim-only tool, labelled as such in every result.
+    # environment_state). Why: every pixel-critic run lost the offline skill within 1000 steps of f = 0, with
+    # the encoder frozen or fine-tuned. With this critic on the same frozen features (o2o_privileged_critic,
+    # Reach, 3 seeds) no transition evaluation fell below the end of offline, none after it reached 0%, and
+    # 10k ended at 75, 55, 70% (o2o: 27) (README). Training needs the simulator's state, which a real robot
+    # does not give: a sim-only tool, labelled as such in every result.
     privileged_critic: bool = False
     # Deviation (found by measurement, README): states are normalised with std floored at this value, in
     # the state's own units (metres, metres per step). Ten demos leave some dimensions nearly constant
