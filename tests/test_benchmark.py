@@ -307,6 +307,10 @@ def test_the_privileged_critic_is_refused_where_it_means_nothing():
         O2OTD3Config(privileged_critic=True)
     with pytest.raises(ValueError, match="choose one"):
         O2OTD3Config(encoder_path="enc", privileged_critic=True, privileged_environment_state=True)
+    from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
+
+    with pytest.raises(ValueError, match="o2o_td3 option"):
+        FermSACConfig(encoder_path="enc", privileged_critic=True)
 
 
 def test_a_cell_already_running_is_refused_with_its_lock_named(tmp_path):

@@ -49,6 +49,10 @@ class FermSACConfig(FeaturePolicyConfig):
                 raise ValueError(f"{name}={getattr(self, name)}: use 1 or more")
         if self.offline_steps < 0:
             raise ValueError(f"offline_steps={self.offline_steps}: use 0 or more")
+        if self.privileged_critic:
+            raise ValueError(
+                "privileged_critic is an o2o_td3 option: ferm_sac's actor reads all the critic reads"
+            )
 
     def get_optimizer_preset(self) -> AdamConfig:
         # lerobot-train's single optimizer; lerobot-o2o-train builds FERM's per-network groups instead.

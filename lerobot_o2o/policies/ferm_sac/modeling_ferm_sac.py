@@ -61,8 +61,6 @@ class FermSACPolicy(FeaturePolicy):
     def __init__(self, config: FermSACConfig, dataset_stats: Any = None, **kwargs: Any):
         super().__init__(config)
         cfg = config
-        if cfg.privileged_critic:
-            raise ValueError("privileged_critic is an o2o_td3 option: ferm_sac has no actor-only input")
         self.actor = SquashedGaussianActor(
             self.obs_dim, self.action_dim, cfg.hidden_dims, cfg.log_std_min, cfg.log_std_max
         )
