@@ -1,4 +1,8 @@
-"""Helpers the policy tests share: state-mode features and random feature batches."""
+"""Helpers the policy tests share: state-mode features, random feature batches, a lerobot-eval run."""
+
+import subprocess
+import sys
+from pathlib import Path
 
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
@@ -27,3 +31,22 @@ def feature_batch(n=32, seed=0):
         "next_obs": torch.randn(n, 16, generator=g),
         "terminal": torch.zeros(n),
     }
+
+
+def run_lerobot_eval(policy_path: Path, output_dir: Path, episodes: int, *env_flags: str) -> None:
+    """``lerobot-eval`` of a saved policy on o2o_fetch Reach (CPU, one env) in a subprocess; asserts that it
+    ran ``episodes`` episodes."""
+    cmd = [
+        str(Path(sys.executable).parent / "lerobot-eval"),
+        f"--policy.path={policy_path}",
+        "--env.type=o2o_fetch",
+        "--env.task=reach",
+        *env_flags,
+        f"--eval.n_episodes={episodes}",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--output_dir={output_dir}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"'n_episodes': {episodes}" in proc.stdout + proc.stderr

@@ -5,6 +5,7 @@ import math
 from pathlib import Path
 
 import pytest
+from policy_helpers import run_lerobot_eval
 
 from lerobot_o2o.bench.cells import compose, methods
 from lerobot_o2o.bench.metrics import cell_metrics, summarize
@@ -282,22 +283,9 @@ def test_the_privileged_critic_reads_the_true_goal_and_the_actor_acts_without_it
     torch.testing.assert_close(policy.act(features), policy.act(moved))
 
     # lerobot-eval on the env's default observation (pixels and agent_pos, no true state) runs the policy
-    import subprocess
-    import sys
-
-    cmd = [
-        str(Path(sys.executable).parent / "lerobot-eval"),
-        f"--policy.path={tmp_path / 'runs' / 'reach' / 'o2o_privileged_critic' / 'seed0' / 'policy'}",
-        "--env.type=o2o_fetch",
-        "--env.task=reach",
-        "--eval.n_episodes=1",
-        "--eval.batch_size=1",
-        "--policy.device=cpu",
-        f"--output_dir={tmp_path / 'eval'}",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "'n_episodes': 1" in proc.stdout + proc.stderr
+    run_lerobot_eval(
+        tmp_path / "runs" / "reach" / "o2o_privileged_critic" / "seed0" / "policy", tmp_path / "eval", 1
+    )
 
 
 def test_the_privileged_critic_is_refused_where_it_means_nothing():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
-from policy_helpers import feature_batch, state_config
+from policy_helpers import feature_batch, run_lerobot_eval, state_config
 
 import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
@@ -189,20 +189,7 @@ def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(smok
 
 @pytest.mark.slow
 def test_lerobot_eval_evaluates_the_trained_policy(smoke_run, tmp_path):
-    cmd = [
-        str(Path(sys.executable).parent / "lerobot-eval"),
-        f"--policy.path={smoke_run / 'policy'}",
-        "--env.type=o2o_fetch",
-        "--env.task=reach",
-        "--env.obs_type=state",
-        "--eval.n_episodes=2",
-        "--eval.batch_size=1",
-        "--policy.device=cpu",
-        f"--output_dir={tmp_path / 'eval'}",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "'n_episodes': 2" in proc.stdout + proc.stderr
+    run_lerobot_eval(smoke_run / "policy", tmp_path / "eval", 2, "--env.obs_type=state")
 
 
 def test_killed_run_resumes_and_the_schedule_continues(tmp_path, monkeypatch):

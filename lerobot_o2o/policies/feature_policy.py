@@ -143,10 +143,16 @@ class FeaturePolicyConfig(PreTrainedConfig):
         if self.uses_pixels:
             wanted = {
                 "observation.state": self.use_agent_pos,
-                "observation.environment_state": self.privileged_environment_state or self.privileged_critic,
+                "observation.environment_state": self.reads_environment_state,
             }
             return [k for k in keys if wanted[k]]
         return keys
+
+    @property
+    def reads_environment_state(self) -> bool:
+        """Pixel mode: whether the policy takes the simulator's observation.environment_state (the actor with
+        privileged_environment_state, the critics alone with privileged_critic)."""
+        return self.privileged_environment_state or self.privileged_critic
 
     @property
     def actor_state_keys(self) -> list[str]:

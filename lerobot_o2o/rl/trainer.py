@@ -180,7 +180,7 @@ class Trainer:
                     f"(it has {sorted(k for k in features if k.startswith('observation.images.'))})"
                 )
             keep += ["observation.state"] if pcfg.use_agent_pos else []
-            if pcfg.privileged_environment_state or pcfg.privileged_critic:
+            if pcfg.reads_environment_state:
                 if "observation.environment_state" not in features:
                     field_name = (
                         "privileged_critic" if pcfg.privileged_critic else "privileged_environment_state"
@@ -242,11 +242,7 @@ class Trainer:
         if pcfg.uses_pixels:
             cameras = [k.removeprefix("observation.images.") for k in pcfg.camera_keys]
             size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0]
-            obs_type = (
-                "pixels_agent_pos_env_state"
-                if pcfg.privileged_environment_state or pcfg.privileged_critic
-                else "pixels_agent_pos"
-            )
+            obs_type = "pixels_agent_pos_env_state" if pcfg.reads_environment_state else "pixels_agent_pos"
             env = O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size, obs_type=obs_type)
         else:
             env = O2OFetchEnv(self.cfg.task, obs_type="state")
