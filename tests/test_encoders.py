@@ -179,22 +179,38 @@ def test_keypoint_encoder_has_its_readout_and_reloads_with_identical_features(fr
         CurlConfig(readout="keypoints")
 
 
-def test_action_auxiliary_learns_the_frames_actions_and_needs_them(frames):
+@pytest.mark.parametrize("name", ["action", "environment_state"])
+def test_an_auxiliary_head_learns_its_per_frame_target_and_needs_it(frames, name):
     stacked = frames.stacked(CAMERAS)
-    # An action the image determines: each view's mean brightness (centred), so the head can learn it.
-    actions = (stacked.float().mean(dim=(2, 3)).reshape(len(stacked), 3, 3).mean(-1) / 255.0 - 0.5) * 4
-    config = tiny_config(action_weight=10.0, updates=60)
-    result = pretrain(config, stacked, log_every=20, progress=False, actions=actions)
-    mse = [row["action_mse"] for row in result.history]
+    # A target the image determines: each view's mean brightness, so the head can learn it; the
+    # environment-state head regresses z-scores, so its target gets metre-like scale and an offset.
+    brightness = stacked.float().mean(dim=(2, 3)).reshape(len(stacked), 3, 3).mean(-1) / 255.0 - 0.5
+    target = brightness * 4 if name == "action" else 1.3 + 0.05 * brightness
+    config = tiny_config(**{f"{name}_weight": 10.0, "updates": 60})
+    result = pretrain(config, stacked, log_every=20, progress=False, **{_ARG[name]: target})
+    mse = [row[f"{name}_mse"] for row in result.history]
     assert mse[-1] < 0.5 * mse[0]
     plain = pretrain(tiny_config(updates=20), stacked, log_every=20, progress=False)
-    assert "action_mse" not in plain.history[-1]
-    with pytest.raises(ValueError, match=r"action_weight=10\.0 needs each frame's action"):
+    assert f"{name}_mse" not in plain.history[-1]
+    with pytest.raises(ValueError, match=rf"{name}_weight=10\.0 needs each frame's {name}"):
         pretrain(config, stacked, progress=False)
     with pytest.raises(ValueError, match="one per frame"):
-        pretrain(config, stacked, progress=False, actions=actions[:5])
-    with pytest.raises(ValueError, match=r"action_weight=-1\.0 must be >= 0"):
-        CurlConfig(action_weight=-1.0)
+        pretrain(config, stacked, progress=False, **{_ARG[name]: target[:5]})
+    with pytest.raises(ValueError, match=rf"{name}_weight=-1\.0 must be >= 0"):
+        CurlConfig(**{f"{name}_weight": -1.0})
+
+
+_ARG = {"action": "actions", "environment_state": "environment_state"}
+
+
+def test_a_constant_environment_state_column_is_a_zero_target_not_noise(frames):
+    stacked = frames.stacked(CAMERAS)
+    # Reach has no block: its three block columns are constant, and must not be divided by a ~0 std.
+    target = torch.zeros(len(stacked), 6)
+    target[:, 3:] = stacked.float().mean(dim=(2, 3))[:, :3] / 255.0
+    config = tiny_config(environment_state_weight=1.0, updates=20)
+    result = pretrain(config, stacked, log_every=20, progress=False, environment_state=target)
+    assert np.isfinite(result.history[-1]["environment_state_mse"]) and result.history[-1]["loss"] < 100
 
 
 def test_key_encoder_moves_towards_the_query_encoder_by_exactly_tau():
@@ -384,14 +400,18 @@ def test_cli_pretrains_and_writes_the_output_folder(dataset_root, tmp_path, caps
     assert FrozenEncoder.from_pretrained(out).config.updates == 4
 
 
-def test_cli_feeds_the_datasets_actions_to_the_action_auxiliary(dataset_root, tmp_path):
+@pytest.mark.parametrize(
+    ("name", "card"),
+    [("action", "predicted each frame's recorded action"), ("environment_state", "auxiliary, **sim only**")],
+)
+def test_cli_feeds_the_datasets_columns_to_the_auxiliaries(dataset_root, tmp_path, name, card):
     out = tmp_path / "encoder"
     args = [f"--dataset.root={dataset_root}", f"--output_dir={out}", "--curl.updates=2", "--log_every=2"]
-    pretrain_cli.main([*args, *TINY_ARGS, "--curl.action_weight=1.0"])
+    pretrain_cli.main([*args, *TINY_ARGS, f"--curl.{name}_weight=1.0"])
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["history"][-1]["action_mse"] >= 0.0  # the synthetic actions are zeros
-    assert "predicted each frame's recorded action" in (out / "README.md").read_text()
-    assert FrozenEncoder.from_pretrained(out).config.action_weight == 1.0
+    assert metrics["history"][-1][f"{name}_mse"] >= 0.0
+    assert card in (out / "README.md").read_text()
+    assert getattr(FrozenEncoder.from_pretrained(out).config, f"{name}_weight") == 1.0
 
 
 @pytest.mark.parametrize(

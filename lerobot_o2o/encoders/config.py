@@ -60,6 +60,12 @@ class CurlConfig:
     # demonstrator's action depends on (in Reach: the goal relative to the gripper), which CURL alone drops
     # (README "Pixel-representation experiments"). Uses the demos' actions, which the offline phase clones anyway.
     action_weight: float = 0.0
+    # Weight of a supervised auxiliary beside InfoNCE, **sim only**: a linear head predicts the dataset's
+    # observation.environment_state (block xyz, goal xyz; each coordinate standardised) from the query features
+    # (MSE). The labels come from the simulator, so this is a sim-to-real-style deviation from the paper: the
+    # policy trained on such an encoder still acts from pixels and robot state alone. 0: plain CURL (the paper).
+    # It asks the features for the goal, which CURL alone does not (README "A sim-supervised encoder").
+    environment_state_weight: float = 0.0
     seed: int = 0  # seeds the initial weights, the batch sampling and the crops
 
     def __post_init__(self):
@@ -84,8 +90,9 @@ class CurlConfig:
             raise ValueError(f"batch_size={self.batch_size}: InfoNCE needs >= 2 frames per batch (negatives)")
         if self.updates < 0:
             raise ValueError(f"updates={self.updates} must be >= 0")
-        if self.action_weight < 0:
-            raise ValueError(f"action_weight={self.action_weight} must be >= 0 (0: plain CURL)")
+        for name in ("action_weight", "environment_state_weight"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}={getattr(self, name)} must be >= 0 (0: plain CURL)")
         if not 0.0 <= self.key_encoder_tau <= 1.0:
             raise ValueError(f"key_encoder_tau={self.key_encoder_tau} must be in [0, 1]")
 

@@ -82,11 +82,13 @@ def pretrain(
     progress: bool = True,
     on_log: Callable[[int, CurlModel], None] | None = None,
     actions: torch.Tensor | None = None,
+    environment_state: torch.Tensor | None = None,
 ) -> PretrainResult:
     """Train a :class:`CurlModel` on ``frames`` = uint8 ``(N, 3V, image_size, image_size)`` (stacked views).
 
-    ``actions`` ``(N, A)``: each frame's recorded action, for the auxiliary head of ``config.action_weight``
-    (required when it is > 0, unused otherwise).
+    ``actions`` ``(N, A)``: each frame's recorded action, for the auxiliary head of ``config.action_weight``;
+    ``environment_state`` ``(N, S)``: each frame's simulator state, for ``config.environment_state_weight``
+    (each required when its weight is > 0, unused otherwise).
 
     ``on_log(update, model)`` is called after each log (e.g. to probe the encoder along the way); the model is
     in train mode and must be left unchanged.
@@ -112,17 +114,31 @@ def pretrain(
     frames = frames.to(dev)
     model = CurlModel(config).to(dev)
     model.train()
-    action_head = _action_head(config, actions, num_frames)
+    auxiliaries = [
+        aux
+        for aux in (
+            _auxiliary("action", config.action_weight, actions, num_frames, config, standardise=False),
+            _auxiliary(
+                "environment_state",
+                config.environment_state_weight,
+                environment_state,
+                num_frames,
+                config,
+                standardise=True,
+            ),
+        )
+        if aux is not None
+    ]
     params = model.optim_params()
-    if action_head is not None:
-        action_head = action_head.to(dev)
-        actions = torch.as_tensor(actions, dtype=torch.float32, device=dev)
-        params += list(action_head.parameters())
+    for aux in auxiliaries:
+        aux.to(dev)
+        params += list(aux.head.parameters())
     optimizer = torch.optim.Adam(params, lr=config.lr, fused=dev.type in ("cpu", "cuda"))
     generator = torch.Generator(device=dev).manual_seed(config.seed)
 
     result = PretrainResult(model, config, num_frames=num_frames)
-    window_loss, window_acc, window_action, window_n = 0.0, 0.0, 0.0, 0
+    window_loss, window_acc, window_n = 0.0, 0.0, 0
+    window_aux = dict.fromkeys((aux.metric for aux in auxiliaries), 0.0)
     start = time.perf_counter()
     bar = tqdm(range(1, config.updates + 1), desc="curl pretrain", unit="upd", disable=not progress)
     with logging_redirect_tqdm():
@@ -133,10 +149,10 @@ def pretrain(
             key = random_crop(batch, config.crop_size, generator, config.max_shift)
             z_query = model.query_encoder(query)
             loss, accuracy = model.contrastive_loss(z_query, key)
-            if action_head is not None:  # the task-aware auxiliary (config.action_weight)
-                action_mse = F.mse_loss(action_head(z_query), actions[index])
-                window_action += action_mse.item()
-                loss = loss + config.action_weight * action_mse
+            for aux in auxiliaries:  # config.action_weight, config.environment_state_weight
+                mse = F.mse_loss(aux.head(z_query), aux.targets[index])
+                window_aux[aux.metric] += mse.item()
+                loss = loss + aux.weight * mse
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -152,20 +168,21 @@ def pretrain(
                     "accuracy": window_acc / window_n,
                     "seconds": time.perf_counter() - start,
                 }
-                if action_head is not None:
-                    row["action_mse"] = window_action / window_n
+                row.update({metric: total / window_n for metric, total in window_aux.items()})
                 result.history.append(row)
                 bar.set_postfix(loss=f"{row['loss']:.3f}", acc=f"{row['accuracy']:.2f}")
                 log.info(
-                    "update %d/%d: loss %.4f, contrastive accuracy %.3f (chance %.3f), %.2f s/update",
+                    "update %d/%d: loss %.4f, contrastive accuracy %.3f (chance %.3f)%s, %.2f s/update",
                     update,
                     config.updates,
                     row["loss"],
                     row["accuracy"],
                     1 / config.batch_size,
+                    "".join(f", {metric} {row[metric]:.4f}" for metric in window_aux),
                     row["seconds"] / update,
                 )
-                window_loss, window_acc, window_action, window_n = 0.0, 0.0, 0.0, 0
+                window_loss, window_acc, window_n = 0.0, 0.0, 0
+                window_aux = dict.fromkeys(window_aux, 0.0)
                 if on_log is not None:
                     on_log(update, model)
     result.seconds = time.perf_counter() - start
@@ -173,22 +190,56 @@ def pretrain(
     return result
 
 
-def _action_head(config: CurlConfig, actions: torch.Tensor | None, num_frames: int) -> nn.Linear | None:
-    """The auxiliary action head (seeded like the encoder), or None for plain CURL."""
-    if config.action_weight == 0:
+@dataclass
+class _Auxiliary:
+    """A linear head on the query features regressing one per-frame target beside InfoNCE (MSE, weighted)."""
+
+    metric: str  # the history column of its MSE, e.g. "action_mse"
+    weight: float
+    head: nn.Linear
+    targets: torch.Tensor  # (N, D) float32, standardised when asked
+
+    def to(self, device: torch.device) -> None:
+        self.head = self.head.to(device)
+        self.targets = self.targets.to(device)
+
+
+_TARGET_COLUMNS = {"action": "action", "environment_state": "observation.environment_state"}
+
+
+def _auxiliary(
+    name: str,
+    weight: float,
+    targets: torch.Tensor | None,
+    num_frames: int,
+    config: CurlConfig,
+    *,
+    standardise: bool,
+) -> _Auxiliary | None:
+    """The auxiliary head of ``config.<name>_weight`` (seeded like the encoder), or None when its weight is 0.
+
+    ``standardise``: regress each column's z-score (std floored at 1 cm, so a constant column, e.g. Reach's
+    absent block, is a zero target rather than noise blown up); positions in metres would otherwise weigh
+    ~100x less than InfoNCE.
+    """
+    if weight == 0:
         return None
-    if actions is None:
+    if targets is None:
         raise ValueError(
-            f"action_weight={config.action_weight} needs each frame's action, and none was given: use a "
-            "dataset with an 'action' column, or --curl.action_weight=0 for plain CURL"
+            f"{name}_weight={weight} needs each frame's {name}, and none was given: use a dataset with an "
+            f"'{_TARGET_COLUMNS[name]}' column, or --curl.{name}_weight=0 for plain CURL"
         )
-    if actions.ndim != 2 or actions.shape[0] != num_frames:
+    targets = torch.as_tensor(targets, dtype=torch.float32)
+    if targets.ndim != 2 or targets.shape[0] != num_frames:
         raise ValueError(
-            f"expected actions shaped ({num_frames}, A), one per frame, found {tuple(actions.shape)}"
+            f"expected {name} shaped ({num_frames}, D), one per frame, found {tuple(targets.shape)}"
         )
+    if standardise:
+        targets = (targets - targets.mean(0)) / targets.std(0).clamp_min(1e-2)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed + 1)
-        return nn.Linear(config.feature_dim, actions.shape[1])
+        head = nn.Linear(config.feature_dim, targets.shape[1])
+    return _Auxiliary(f"{name}_mse", weight, head, targets)
 
 
 def write_output(
@@ -244,12 +295,18 @@ def check_output_dir(output_dir: Path, overwrite: bool) -> None:
 def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
     cfg = result.config
     final = result.final
-    auxiliary = (
-        f"- auxiliary: a linear head predicted each frame's recorded action (MSE, weight {cfg.action_weight}; "
-        f"final MSE {final['action_mse']:.4f})\n"
-        if "action_mse" in final
-        else ""
-    )
+    auxiliary = ""
+    if "action_mse" in final:
+        auxiliary += (
+            f"- auxiliary: a linear head predicted each frame's recorded action (MSE, weight "
+            f"{cfg.action_weight}; final MSE {final['action_mse']:.4f})\n"
+        )
+    if "environment_state_mse" in final:
+        auxiliary += (
+            "- auxiliary, **sim only**: a linear head predicted each frame's simulator state "
+            f"(observation.environment_state, standardised; MSE, weight {cfg.environment_state_weight}; final "
+            f"MSE {final['environment_state_mse']:.4f}), labels the simulator gives and a real robot does not\n"
+        )
     readout = f"{cfg.num_keypoints} spatial-softmax keypoints, " if cfg.readout == "spatial_softmax" else ""
     tags = "\n".join(f"- {t}" for t in ["lerobot-o2o", "curl", "contrastive", "fetch", "robotics"])
     return (

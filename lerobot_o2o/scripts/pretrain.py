@@ -71,12 +71,14 @@ def run(cfg: PretrainConfig) -> Path:
     dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
     frames = load_frames(dataset, cfg.curl.cameras, cfg.curl.image_size)
     actions = None if frames.action is None else torch.from_numpy(frames.action)
+    env_state = None if frames.environment_state is None else torch.from_numpy(frames.environment_state)
     result = pretrain(
         cfg.curl,
         frames.stacked(cfg.curl.cameras),
         log_every=cfg.log_every,
         device=cfg.device,
         actions=actions,
+        environment_state=env_state,
     )
     data = {
         "source": frames.source,
