@@ -203,14 +203,20 @@ def test_an_auxiliary_head_learns_its_per_frame_target_and_needs_it(frames, name
 _ARG = {"action": "actions", "environment_state": "environment_state"}
 
 
-def test_a_constant_environment_state_column_is_a_zero_target_not_noise(frames):
-    stacked = frames.stacked(CAMERAS)
-    # Reach has no block: its three block columns are constant, and must not be divided by a ~0 std.
-    target = torch.zeros(len(stacked), 6)
-    target[:, 3:] = stacked.float().mean(dim=(2, 3))[:, :3] / 255.0
-    config = tiny_config(environment_state_weight=1.0, updates=20)
-    result = pretrain(config, stacked, log_every=20, progress=False, environment_state=target)
-    assert np.isfinite(result.history[-1]["environment_state_mse"]) and result.history[-1]["loss"] < 100
+def test_a_constant_environment_state_column_is_a_zero_target_not_noise():
+    from lerobot_o2o.encoders.pretrain import _auxiliary
+
+    # Reach has no block: its three block columns are constant (up to float jitter) and must not be divided
+    # by a ~0 std; the goal columns (metres, a few cm of spread) become z-scores.
+    generator = torch.Generator().manual_seed(0)
+    state = torch.zeros(50, 6)
+    state[:, :3] = 1e-7 * torch.randn(50, 3, generator=generator)
+    state[:, 3:] = torch.tensor([1.3, 0.7, 0.5]) + 0.05 * torch.randn(50, 3, generator=generator)
+    aux = _auxiliary("environment_state", 1.0, state, 50, tiny_config(), standardise=True)
+    assert aux.metric == "environment_state_mse" and aux.head.out_features == 6
+    assert aux.targets[:, :3].abs().max() < 1e-4
+    torch.testing.assert_close(aux.targets[:, 3:].std(0), torch.ones(3))
+    torch.testing.assert_close(aux.targets[:, 3:].mean(0), torch.zeros(3), atol=1e-5, rtol=0)
 
 
 def test_key_encoder_moves_towards_the_query_encoder_by_exactly_tau():
