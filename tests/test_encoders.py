@@ -212,7 +212,7 @@ def test_a_constant_environment_state_column_is_a_zero_target_not_noise():
     state = torch.zeros(50, 6)
     state[:, :3] = 1e-7 * torch.randn(50, 3, generator=generator)
     state[:, 3:] = torch.tensor([1.3, 0.7, 0.5]) + 0.05 * torch.randn(50, 3, generator=generator)
-    aux = _auxiliary("environment_state", 1.0, state, 50, tiny_config(), standardise=True)
+    aux = _auxiliary("environment_state", state, 50, tiny_config(environment_state_weight=1.0))
     assert aux.metric == "environment_state_mse" and aux.head.out_features == 6
     assert aux.targets[:, :3].abs().max() < 1e-4
     torch.testing.assert_close(aux.targets[:, 3:].std(0), torch.ones(3))

@@ -114,20 +114,11 @@ def pretrain(
     frames = frames.to(dev)
     model = CurlModel(config).to(dev)
     model.train()
+    given = {"action": actions, "environment_state": environment_state}
     auxiliaries = [
         aux
-        for aux in (
-            _auxiliary("action", config.action_weight, actions, num_frames, config, standardise=False),
-            _auxiliary(
-                "environment_state",
-                config.environment_state_weight,
-                environment_state,
-                num_frames,
-                config,
-                standardise=True,
-            ),
-        )
-        if aux is not None
+        for name in _AUXILIARY_TARGETS
+        if (aux := _auxiliary(name, given[name], num_frames, config)) is not None
     ]
     params = model.optim_params()
     for aux in auxiliaries:
@@ -204,30 +195,30 @@ class _Auxiliary:
         self.targets = self.targets.to(device)
 
 
-_TARGET_COLUMNS = {"action": "action", "environment_state": "observation.environment_state"}
+# Each auxiliary's name (its weight is ``config.<name>_weight``) -> (the dataset column it regresses, whether
+# its targets are z-scored). Standardised: positions in metres would otherwise weigh ~100x less than InfoNCE.
+_AUXILIARY_TARGETS = {
+    "action": ("action", False),
+    "environment_state": ("observation.environment_state", True),
+}
 
 
 def _auxiliary(
-    name: str,
-    weight: float,
-    targets: torch.Tensor | None,
-    num_frames: int,
-    config: CurlConfig,
-    *,
-    standardise: bool,
+    name: str, targets: torch.Tensor | None, num_frames: int, config: CurlConfig
 ) -> _Auxiliary | None:
     """The auxiliary head of ``config.<name>_weight`` (seeded like the encoder), or None when its weight is 0.
 
-    ``standardise``: regress each column's z-score (std floored at 1 cm, so a constant column, e.g. Reach's
-    absent block, is a zero target rather than noise blown up); positions in metres would otherwise weigh
-    ~100x less than InfoNCE.
+    Standardised targets are each column's z-score, the std floored at 1e-2 (1 cm for positions), so a
+    constant column, e.g. Reach's absent block, is a zero target rather than noise blown up.
     """
+    weight = getattr(config, f"{name}_weight")
+    column, standardise = _AUXILIARY_TARGETS[name]
     if weight == 0:
         return None
     if targets is None:
         raise ValueError(
             f"{name}_weight={weight} needs each frame's {name}, and none was given: use a dataset with an "
-            f"'{_TARGET_COLUMNS[name]}' column, or --curl.{name}_weight=0 for plain CURL"
+            f"'{column}' column, or --curl.{name}_weight=0 for plain CURL"
         )
     targets = torch.as_tensor(targets, dtype=torch.float32)
     if targets.ndim != 2 or targets.shape[0] != num_frames:
