@@ -7,6 +7,7 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   td3bc_paper   TD3+BC as in the paper: alpha 2.5, lambda = alpha / mean|Q|, no floor
   td3bc_floorN  the same with mean|Q| floored at N in lambda (the deviation this project ships)
   o2o           the shipped O2O-TD3 defaults, unchanged (what the o2o benchmark cell's offline phase runs)
+  o2o_privileged_critic  the same with policy.privileged_critic (the critics also read the true goal; sim only)
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
 ``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
@@ -26,6 +27,7 @@ VARIANTS = {
     "td3bc_floor10": {"alpha": 2.5, "q_scale_floor": 10.0},
     "td3bc_floor50": {"alpha": 2.5, "q_scale_floor": 50.0},
     "o2o": {},
+    "o2o_privileged_critic": {"privileged_critic": True},
 }
 
 
