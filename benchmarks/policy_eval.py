@@ -6,8 +6,8 @@ success. This re-evaluates saved policies (a run's ``policy/``, ``offline_checkp
 reset seeds ``eval_seed, eval_seed + 1, ...``, success at the final step and at any step), so the first 20
 episodes are the ones the run evaluated on. A pixel policy's env gives only pixels and robot state, as at deployment.
 
-    python benchmarks/policy_eval.py --episodes 100 --name pair_utd2 \
-        --policies RUN/offline_checkpoint/policy RUN/policy     # -> benchmarks/results/reach/policy_eval/<name>.json
+    python benchmarks/policy_eval.py --episodes 100 --out benchmarks/results/reach/policy_eval/NAME.json \
+        --policies RUN/offline_checkpoint/policy RUN/policy
 
 A folder without saved processors (``offline_checkpoint/policy`` holds weights and config only) is
 normalised with the dataset's statistics, as the trainer does. Finished policies are skipped on a rerun.
@@ -34,7 +34,7 @@ def main() -> None:
     parser.add_argument("--dataset_root", type=Path, default=None, help="default: datasets/<task>_expert")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--eval_seed", type=int, default=100_000, help="the trainer's default eval seed")
-    parser.add_argument("--name", required=True, help="results file name")
+    parser.add_argument("--out", type=Path, required=True, help="results JSON (rows keyed by folder)")
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -52,7 +52,7 @@ def main() -> None:
     from lerobot_o2o.rl.observations import Featurizer
     from lerobot_o2o.utils.io import write_json
 
-    out = ROOT / "benchmarks" / "results" / args.task / "policy_eval" / f"{args.name}.json"
+    out = args.out
     results = json.loads(out.read_text()) if out.exists() else {"rows": {}}
     results.update(episodes=args.episodes, eval_seed=args.eval_seed, task=args.task)
     root = args.dataset_root or ROOT / "datasets" / f"{args.task}_expert"

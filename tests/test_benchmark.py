@@ -248,6 +248,32 @@ def test_the_no_gsi_ablation_trains_on_its_encoders_two_views(tmp_path):
 
 
 @pytest.mark.slow
+def test_policy_eval_loads_saved_policies_with_and_without_processors(tmp_path):
+    """benchmarks/policy_eval.py re-evaluates a run's final policy (saved processors) and its offline
+    checkpoint (weights only: normalised with the dataset's stats) on the trainer's eval seeds. A tiny random
+    policy does not reach the goal, so equal numbers here show plumbing, not reproduction; that trained
+    policies reproduce their runs' evaluations exactly is in benchmarks/results/reach/policy_eval/."""
+    import subprocess
+    import sys
+
+    run_tiny_pixel_cell(tmp_path, "o2o_no_gsi", cameras=("global", "wrist"))
+    run = tmp_path / "runs" / "reach" / "o2o_no_gsi" / "seed0"
+    rows = [json.loads(line) for line in (run / "eval.jsonl").read_text().splitlines()]
+    out = tmp_path / "policy_eval.json"
+    policies = [run / "offline_checkpoint" / "policy", run / "policy"]
+    assert not (policies[0] / "policy_preprocessor.json").exists()  # the stats path is exercised
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "policy_eval.py"
+    cmd = [sys.executable, str(script), "--episodes=1", f"--out={out}", "--policies", *map(str, policies)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(out.read_text())["rows"]
+    for path, row in zip(policies, (rows[0], rows[-1]), strict=True):
+        got = result[str(path)]
+        assert (got["success"], got["mean_return"]) == (row["success"], row["mean_return"])
+        assert got["updates"] == row["update"]
+
+
+@pytest.mark.slow
 def test_the_privileged_goal_diagnostic_feeds_the_true_goal_beside_the_features(tmp_path):
     policy = run_tiny_pixel_cell(tmp_path, "o2o_privileged_goal")
     assert policy.config.state_keys == ["observation.state", "observation.environment_state"]
