@@ -10,7 +10,8 @@ episodes are the ones the run evaluated on. A pixel policy's env gives only pixe
         --policies RUN/offline_checkpoint/policy RUN/policy
 
 A folder without saved processors (``offline_checkpoint/policy`` holds weights and config only) is
-normalised with the dataset's statistics, as the trainer does. Finished policies are skipped on a rerun.
+normalised with the dataset's statistics, as the trainer does. A rerun skips the policies already evaluated
+with the same task, episodes and eval seed.
 """
 
 import argparse
@@ -54,14 +55,14 @@ def main() -> None:
 
     out = args.out
     results = json.loads(out.read_text()) if out.exists() else {"rows": {}}
-    results.update(episodes=args.episodes, eval_seed=args.eval_seed, task=args.task)
     root = args.dataset_root or ROOT / "datasets" / f"{args.task}_expert"
     stats = None
     for path in args.policies:
-        key = str(path)
-        if key in results["rows"]:
-            print(key, results["rows"][key], "(done before)")
-            continue
+        key, wanted = str(path), {"task": args.task, "episodes": args.episodes, "eval_seed": args.eval_seed}
+        done = results["rows"].get(key)
+        if done is not None and all(done.get(k) == v for k, v in wanted.items()):
+            print(key, done, "(done before)")
+            continue  # a row of other episodes or seeds is redone, never relabelled
         config = PreTrainedConfig.from_pretrained(path)
         policy = policy_class(config).from_pretrained(path, config=config).eval()
         if (path / "policy_preprocessor.json").is_file():
@@ -88,6 +89,7 @@ def main() -> None:
         result = evaluate(env, act, args.episodes, args.eval_seed)
         env.close()
         row = {
+            **wanted,
             "success": result.success,
             "success_any": result.success_any,
             "mean_return": result.mean_return,
