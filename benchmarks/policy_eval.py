@@ -9,8 +9,8 @@ episodes are the ones the run evaluated on. A pixel policy's env gives only pixe
     python benchmarks/policy_eval.py --episodes 100 --out benchmarks/results/reach/policy_eval/NAME.json \
         --policies RUN/offline_checkpoint/policy RUN/policy
 
-A folder without saved processors (``offline_checkpoint/policy`` holds weights and config only) is
-normalised with the dataset's statistics, as the trainer does. A rerun skips the policies already evaluated
+A folder without saved processors (checkpoints written before the trainer saved them there hold weights and
+config only) is normalised with the dataset's statistics, as the trainer does. A rerun skips the policies already evaluated
 with the same task, episodes and eval seed.
 """
 

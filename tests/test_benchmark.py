@@ -249,10 +249,11 @@ def test_the_no_gsi_ablation_trains_on_its_encoders_two_views(tmp_path):
 
 @pytest.mark.slow
 def test_policy_eval_loads_saved_policies_with_and_without_processors(tmp_path):
-    """benchmarks/policy_eval.py re-evaluates a run's final policy (saved processors) and its offline
-    checkpoint (weights only: normalised with the dataset's stats) on the trainer's eval seeds. A tiny random
-    policy does not reach the goal, so equal numbers here show plumbing, not reproduction; that trained
-    policies reproduce their runs' evaluations exactly is in benchmarks/results/reach/policy_eval/."""
+    """benchmarks/policy_eval.py re-evaluates a run's final policy and its offline checkpoint on the trainer's
+    eval seeds; a checkpoint saved without processors (before they were saved there) is normalised with the
+    dataset's stats. A tiny random policy does not reach the goal, so equal numbers here show plumbing, not
+    reproduction; that trained policies reproduce their runs' evaluations exactly is in
+    benchmarks/results/reach/policy_eval/."""
     import subprocess
     import sys
 
@@ -261,7 +262,10 @@ def test_policy_eval_loads_saved_policies_with_and_without_processors(tmp_path):
     rows = [json.loads(line) for line in (run / "eval.jsonl").read_text().splitlines()]
     out = tmp_path / "policy_eval.json"
     policies = [run / "offline_checkpoint" / "policy", run / "policy"]
-    assert not (policies[0] / "policy_preprocessor.json").exists()  # the stats path is exercised
+    for kept in (run / "checkpoint" / "policy", policies[0]):  # every saved policy is a complete one
+        assert (kept / "policy_preprocessor.json").is_file() and (kept / "model.safetensors").is_file()
+    for old in policies[0].glob("policy_*processor*"):  # as an older checkpoint: the stats path
+        old.unlink()
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "policy_eval.py"
     cmd = [sys.executable, str(script), "--episodes=1", f"--out={out}", "--policies", *map(str, policies)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)

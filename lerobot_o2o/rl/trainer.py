@@ -399,7 +399,7 @@ class Trainer:
         tmp = partial_path(ckpt)
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
-        self.policy.save_pretrained(tmp / "policy")
+        self._save_policy(tmp / "policy")
         torch.save(
             {
                 "optimizer": self.optimizer.state_dict(),
@@ -489,11 +489,16 @@ class Trainer:
         final = self.out / "policy"
         tmp = partial_path(final)
         shutil.rmtree(tmp, ignore_errors=True)
-        self.policy.save_pretrained(tmp)
-        self.preprocessor.save_pretrained(tmp)
-        self.postprocessor.save_pretrained(tmp)
+        self._save_policy(tmp)
         replace_dir(tmp, final)
         return final
+
+    def _save_policy(self, folder: Path) -> None:
+        # with its processors, so every saved policy (also checkpoint/ and offline_checkpoint/) is a
+        # complete LeRobot policy: lerobot-eval --policy.path=RUN/offline_checkpoint/policy runs as is
+        self.policy.save_pretrained(folder)
+        self.preprocessor.save_pretrained(folder)
+        self.postprocessor.save_pretrained(folder)
 
     def plot(self) -> Path:
         title = f"{self.policy.config.type} {self.cfg.task}"
