@@ -47,15 +47,13 @@ def main() -> None:
         parser.error("--labels needs one label per --policies folder")
     torch.set_num_threads(args.threads)
 
-    from gymnasium.wrappers import TimeLimit
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     import lerobot_policy_o2o  # noqa: F401
-    from lerobot_o2o.envs import O2OFetchEnv
     from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
     from lerobot_o2o.policies import make_pre_post_processors
     from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
-    from lerobot_o2o.rl.evaluate import evaluate
+    from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
     from lerobot_o2o.rl.observations import Featurizer
     from lerobot_o2o.utils.io import write_json
 
@@ -69,11 +67,8 @@ def main() -> None:
         return policy, Featurizer(policy, pre, 1, 0)
 
     ref, ref_feat = load(args.reference)
-    cameras = [k.removeprefix("observation.images.") for k in ref.config.camera_keys]
     size = dataset.meta.features[ref.config.camera_keys[0]]["shape"][0]
-    env = TimeLimit(
-        O2OFetchEnv("reach", cameras=cameras, image_size=size, obs_type="pixels_agent_pos"), MAX_EPISODE_STEPS
-    )
+    env = make_policy_env("reach", ref.config, size)
 
     # the states the reference visits in the evaluation episodes, and the demos' states; every policy of a
     # run normalises with the same dataset statistics, so the reference's preprocessor serves them all

@@ -40,16 +40,13 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    from gymnasium.wrappers import TimeLimit
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.policies import make_pre_post_processors as load_processors
 
     import lerobot_policy_o2o  # noqa: F401  (registers the policy types)
-    from lerobot_o2o.envs import O2OFetchEnv
-    from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
     from lerobot_o2o.policies import make_pre_post_processors, policy_class
-    from lerobot_o2o.rl.evaluate import evaluate
+    from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
     from lerobot_o2o.rl.observations import Featurizer
     from lerobot_o2o.utils.io import write_json
 
@@ -74,13 +71,9 @@ def main() -> None:
                 ).meta.stats
             pre, _ = make_pre_post_processors(policy.config, stats)
         featurizer = Featurizer(policy, pre, 1, 0)
-        if policy.config.uses_pixels:
-            cameras = [k.removeprefix("observation.images.") for k in policy.config.camera_keys]
-            size = policy.config.input_features[policy.config.camera_keys[0]].shape[-1]
-            env_kwargs = {"cameras": cameras, "image_size": size, "obs_type": "pixels_agent_pos"}
-        else:
-            env_kwargs = {"obs_type": "state"}
-        env = TimeLimit(O2OFetchEnv(args.task, **env_kwargs), MAX_EPISODE_STEPS)
+        cameras = policy.config.camera_keys
+        size = policy.config.input_features[cameras[0]].shape[-1] if cameras else None
+        env = make_policy_env(args.task, policy.config, size)  # pixels and robot state only, as deployed
         start = time.perf_counter()
 
         def act(obs, f=featurizer):

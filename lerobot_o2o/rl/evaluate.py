@@ -9,6 +9,24 @@ import numpy as np
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
 
 
+def make_policy_env(task: str, policy_config, image_size: int | None = None, environment_state: bool = False):
+    """The task env a policy acts in (its cameras, or state observations), with Fetch's 50-step time limit:
+    built directly, the env never truncates by itself (gym.make adds the limit for registered ids), and
+    episodes must end like the demos' do. ``environment_state`` adds the true block/goal xyz beside the
+    pixels (for a critic that reads them; the actor never does)."""
+    from gymnasium.wrappers import TimeLimit
+
+    from lerobot_o2o.envs import O2OFetchEnv
+
+    if policy_config.uses_pixels:
+        cameras = [k.removeprefix("observation.images.") for k in policy_config.camera_keys]
+        obs_type = "pixels_agent_pos_env_state" if environment_state else "pixels_agent_pos"
+        env = O2OFetchEnv(task, cameras=cameras, image_size=image_size, obs_type=obs_type)
+    else:
+        env = O2OFetchEnv(task, obs_type="state")
+    return TimeLimit(env, MAX_EPISODE_STEPS)
+
+
 @dataclass
 class EvalResult:
     success: float  # fraction of episodes with is_success at the final step (how episodes are labelled)

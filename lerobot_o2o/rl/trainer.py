@@ -37,7 +37,7 @@ from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.rl.buffer import ReplayBuffer
 from lerobot_o2o.rl.curves import plot_learning_curve
-from lerobot_o2o.rl.evaluate import evaluate
+from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
 from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 
@@ -231,22 +231,10 @@ class Trainer:
         return list(load_encoder_config(pcfg.encoder_path).cameras)  # the weights load once, in the policy
 
     def _make_env(self):
-        """The task env with Fetch's 50-step time limit: built directly, the env never truncates by itself
-        (gym.make adds the limit for registered ids), and online episodes must end like the demos' do."""
-        from gymnasium.wrappers import TimeLimit
-
-        from lerobot_o2o.envs import O2OFetchEnv
-        from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
-
+        """The task env, at the dataset's image size (see ``make_policy_env``)."""
         pcfg = self.cfg.policy
-        if pcfg.uses_pixels:
-            cameras = [k.removeprefix("observation.images.") for k in pcfg.camera_keys]
-            size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0]
-            obs_type = "pixels_agent_pos_env_state" if pcfg.reads_environment_state else "pixels_agent_pos"
-            env = O2OFetchEnv(self.cfg.task, cameras=cameras, image_size=size, obs_type=obs_type)
-        else:
-            env = O2OFetchEnv(self.cfg.task, obs_type="state")
-        return TimeLimit(env, MAX_EPISODE_STEPS)
+        size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0] if pcfg.uses_pixels else None
+        return make_policy_env(self.cfg.task, pcfg, size, pcfg.reads_environment_state)
 
     def load_demos(self) -> None:
         """Every dataset episode becomes frames and transitions t -> t+1 (the last frame has no successor)."""
