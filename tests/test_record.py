@@ -180,4 +180,8 @@ def test_cli_records_with_a_json_config(tmp_path, capsys):
 def test_spec_fields_are_checked():
     with pytest.raises(ValueError, match="num_episodes=0"):
         RecordingSpec(num_episodes=0)
-    assert rec.dataset_features(["global"], 100)["observation.images.global"]["shape"] == (100, 100, 3)
+    assert rec.dataset_features("reach", ["global"], 100)["observation.images.global"]["shape"] == (
+        100,
+        100,
+        3,
+    )

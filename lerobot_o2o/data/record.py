@@ -1,10 +1,11 @@
 """Record scripted-expert episodes of a three-camera Fetch task into a LeRobot v3 dataset.
 
 Each frame holds the observation *before* the action (``observation.images.<camera>``, ``observation.state``
-= ``agent_pos``, ``observation.environment_state`` = block and goal xyz for the state-observation mode), the
-action, and what followed it (``next.reward``: the env's sparse reward, 0 at the goal and -1 otherwise;
-``next.done``: True on the episode's last frame — Fetch episodes end by the 50-step time limit only, so RL
-code must treat it as truncation, not as a terminal state).
+= ``agent_pos``, ``observation.environment_state`` = block and goal xyz and, on the block tasks, the block's
+rotation and velocities, for the state-observation mode), the action, and what followed it (``next.reward``:
+the env's sparse reward, 0 at the goal and -1 otherwise; ``next.done``: True on the episode's last frame —
+Fetch episodes end by the 50-step time limit only, so RL code must treat it as truncation, not as a
+terminal state).
 
 Per-episode ``success`` (``info["is_success"]`` at the final step), ``success_any`` (at any step) and the
 ``seed`` the episode was reset with are written into the episode metadata (``meta/episodes``).
@@ -39,7 +40,6 @@ log = logging.getLogger(__name__)
 RECORDING_INFO = "meta/o2o_recording.json"  # how the dataset was made (read by the card and the Hub push)
 STATE_NAMES = ["grip_x", "grip_y", "grip_z", "finger_r", "finger_l"]
 STATE_NAMES += ["grip_dx", "grip_dy", "grip_dz", "finger_r_d", "finger_l_d"]  # per-step displacements
-ENV_STATE_NAMES = ["block_x", "block_y", "block_z", "goal_x", "goal_y", "goal_z"]
 ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
 
 
@@ -70,12 +70,17 @@ class RecordingSpec:
         return self.mode == "non_expert"
 
 
-def dataset_features(cameras: list[str], image_size: int) -> dict[str, dict[str, Any]]:
+def dataset_features(task: str, cameras: list[str], image_size: int) -> dict[str, dict[str, Any]]:
     image = {"dtype": "image", "shape": (image_size, image_size, 3), "names": ["height", "width", "channels"]}
+    env_state_names = TASKS[task].environment_state_names
     return {
         **{f"observation.images.{c}": dict(image) for c in cameras},
         "observation.state": {"dtype": "float32", "shape": (10,), "names": STATE_NAMES},
-        "observation.environment_state": {"dtype": "float32", "shape": (6,), "names": ENV_STATE_NAMES},
+        "observation.environment_state": {
+            "dtype": "float32",
+            "shape": (len(env_state_names),),
+            "names": env_state_names,
+        },
         "action": {"dtype": "float32", "shape": (4,), "names": ACTION_NAMES},
         "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
         "next.done": {"dtype": "bool", "shape": (1,), "names": None},
@@ -166,7 +171,7 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
     dataset = LeRobotDataset.create(
         repo_id=repo_id,
         fps=RENDER_FPS,
-        features=dataset_features(spec.cameras, spec.image_size),
+        features=dataset_features(spec.task, spec.cameras, spec.image_size),
         root=partial,
         robot_type="fetch",
         use_videos=False,  # 84-100 px video decode is ~10x slower than PNG on CPU

@@ -23,7 +23,7 @@ class O2OFetchEnvConfig(EnvConfig):
     )  # global,wrist for the no-GSI ablation
     image_size: int = 100  # square render size; CURL/FERM render 100 and crop 84
     multisampling: bool = False  # MSAA 4x: smoother edges, ~2x the render cost
-    # or "state": agent_pos + block/goal xyz, nothing rendered; "pixels_agent_pos_env_state": both (a
+    # or "state": agent_pos + block/goal xyz (+ the block's rotation and velocities), nothing rendered; "pixels_agent_pos_env_state": both (a
     # diagnostic for policies trained with privileged_environment_state; the trainer also collects it for
     # privileged_critic, whose policies act without it)
     obs_type: str = "pixels_agent_pos"
@@ -47,7 +47,8 @@ class O2OFetchEnvConfig(EnvConfig):
             raise ValueError(f"unknown obs_type {self.obs_type!r}: choose one of {', '.join(OBS_TYPES)}")
         self.features["agent_pos"] = PolicyFeature(type=FeatureType.STATE, shape=(10,))
         if self.obs_type != "pixels_agent_pos":
-            self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(6,))
+            shape = (len(check_task(self.task).environment_state_names),)
+            self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=shape)
         if self.obs_type != "state":
             for c in self.cameras:
                 shape = (self.image_size, self.image_size, 3)

@@ -7,8 +7,10 @@ Observation (LeRobot's env conventions, see ``lerobot.envs.utils.preprocess_obse
   per-step displacements. Never the goal or the block: those must come from the pixels.
 
 With ``obs_type="state"`` nothing is rendered and the observation is ``agent_pos`` plus
-``environment_state`` = float32 (6,) [block xyz (zeros for Reach), goal xyz]: the state-observation mode
-that isolates the RL algorithm from the representation. ``obs_type="pixels_agent_pos_env_state"`` gives
+``environment_state`` = float32 [block xyz (zeros for Reach), goal xyz] (6,) on Reach and, with the
+block's rotation, linear and angular velocity (the rest of gymnasium-robotics' own Fetch observation),
+(15,) on Push and PickAndPlace: the state-observation mode that isolates the RL algorithm from the
+representation. ``obs_type="pixels_agent_pos_env_state"`` gives
 both (pixels, ``agent_pos`` and ``environment_state``): a diagnostic that hands a pixel policy the true goal.
 
 ``info`` carries the full simulator state (``gripper_pos``, ``finger_pos``, ``object_pos`` — zeros for
@@ -32,7 +34,7 @@ from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
 from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
 
 from lerobot_o2o.envs import cameras as rig
-from lerobot_o2o.envs.state import FetchState
+from lerobot_o2o.envs.state import FetchState, environment_state_names
 
 MAX_EPISODE_STEPS = 50  # the stock Fetch horizon (2 s at 25 Hz)
 RENDER_FPS = 25
@@ -45,6 +47,14 @@ class TaskSpec:
     stock_env: type  # the gymnasium-robotics v4 class we subclass
     gym_name: str  # the stock id's name, reused under our namespace
     description: str  # the LeRobot task string (dataset frames, eval)
+
+    @property
+    def has_object(self) -> bool:
+        return self.gym_name != "FetchReach"
+
+    @property
+    def environment_state_names(self) -> list[str]:
+        return environment_state_names(self.has_object)
 
 
 TASKS: dict[str, TaskSpec] = {
@@ -144,7 +154,8 @@ class O2OFetchEnv(gym.Env):
         self._camera_ids = {c: rig.camera_id(self.sim.model, c) for c in rig.CAMERA_NAMES}
 
         agent_pos = spaces.Box(-np.inf, np.inf, (10,), dtype=np.float32)
-        env_state = spaces.Box(-np.inf, np.inf, (6,), dtype=np.float32)
+        env_state_dim = len(self.task_spec.environment_state_names)
+        env_state = spaces.Box(-np.inf, np.inf, (env_state_dim,), dtype=np.float32)
         if obs_type == "state":
             self.observation_space = spaces.Dict({"agent_pos": agent_pos, "environment_state": env_state})
         else:
@@ -174,6 +185,11 @@ class O2OFetchEnv(gym.Env):
         self.state = FetchState.from_goal_obs(goal_obs)
         info = self._info(bool(stock_info["is_success"]))
         return self._observation(), float(reward), bool(terminated), bool(truncated), info
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        """The stock env's sparse reward for (batches of) goals: 0 within the success distance, -1 beyond
+        (what hindsight relabelling recomputes)."""
+        return np.asarray(self.sim.compute_reward(achieved_goal, desired_goal, {}), dtype=np.float32)
 
     def render(self) -> np.ndarray:
         """The global view (what LeRobot's eval writes to videos), whatever cameras are observed."""
