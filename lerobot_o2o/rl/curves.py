@@ -1,7 +1,7 @@
 """The learning-curve PNG of one run, from its eval rows (``eval.jsonl``).
 
-Top: evaluation success, the behaviour policy's success on its online episodes (``explore_success``) and the
-schedule. Bottom, when the rows carry training columns: the critic's mean Q and its loss between two rows, so
+Top: evaluation success, the stages the evaluation episodes reached (``stage_*``: where a multi-stage task
+fails), the behaviour policy's success on its online episodes (``explore_success``) and the schedule. Bottom, when the rows carry training columns: the critic's mean Q and its loss between two rows, so
 a drop in success can be read against what the critic did meanwhile. Rows written before those columns existed
 (a run resumed from an older checkpoint) leave gaps.
 
@@ -44,6 +44,10 @@ def plot_learning_curve(
     ax = axes[0, 0]
     ax.plot(steps, _column(rows, "success", 100), marker="o", label="success (final step)")
     ax.plot(steps, _column(rows, "success_any", 100), marker=".", lw=0.8, label="success (any step)")
+    stages = [k for k in dict.fromkeys(k for r in rows for k in r) if k.startswith("stage_")]
+    for key in stages:
+        if key != "stage_at_goal":  # the same as success at any step
+            ax.plot(steps, _column(rows, key, 100), lw=0.8, alpha=0.7, label=key.removeprefix("stage_"))
     if any("explore_success" in r for r in rows):
         # the noisy behaviour policy's finished online episodes since the previous row
         ax.plot(steps, _column(rows, "explore_success", 100), "x", label="behaviour policy success")

@@ -1,12 +1,15 @@
-"""The one evaluation routine: deterministic actions on fixed seeds, success at the final step."""
+"""The one evaluation routine: deterministic actions on fixed seeds, success at the final step, and the
+stages each episode reached on the way (``lerobot_o2o.envs.stages``)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
+from lerobot_o2o.envs.stages import StageTracker
 
 
 def make_policy_env(task: str, policy_config, image_size: int | None = None, environment_state: bool = False):
@@ -33,26 +36,75 @@ class EvalResult:
     success_any: float  # ... at any step (LeRobot's eval counts this one)
     mean_return: float
     episodes: int
+    # fraction of episodes that reached each stage of the task at some step (envs/stages.py)
+    stages: dict[str, float] = field(default_factory=dict)
+    # one {"success", "return", <stage>: bool, ...} per episode, in reset-seed order
+    per_episode: list[dict[str, Any]] = field(default_factory=list)
+
+    def row(self) -> dict[str, Any]:
+        """Flat eval-log fields: ``success`` ..., ``stage_<name>`` means, and ``per_episode``."""
+        return {
+            "success": self.success,
+            "success_any": self.success_any,
+            "mean_return": self.mean_return,
+            "episodes": self.episodes,
+            **{f"stage_{name}": value for name, value in self.stages.items()},
+            "per_episode": self.per_episode,
+        }
 
 
-def evaluate(env, act, episodes: int, seed: int, frames: list | None = None) -> EvalResult:
-    """Roll out ``episodes`` episodes with reset seeds ``seed, seed + 1, ...``; ``act(obs) -> action``.
+def evaluate(envs, act, episodes: int, seed: int, frames: list | None = None) -> EvalResult:
+    """Roll out ``episodes`` episodes with reset seeds ``seed, seed + 1, ...``.
 
+    ``envs`` is one env or a list of them: episodes run side by side in waves of ``len(envs)``, and
+    ``act(obs) -> actions`` gets the wave's observations stacked (leading dimension: one per running
+    episode) and returns one action per row, so the policy runs once per step for the whole wave.
     ``frames``, if given, collects the global view of the first episode (for an eval video).
     """
-    final, anytime, returns = [], [], []
-    for i in range(episodes):
-        obs, info = env.reset(seed=seed + i)
-        hit, ret = bool(info["is_success"]), 0.0
+    envs = list(envs) if isinstance(envs, list | tuple) else [envs]
+    trackers = [StageTracker(env) for env in envs]
+    runs: list[dict[str, Any]] = []
+    for first in range(0, episodes, len(envs)):
+        wave = list(range(min(len(envs), episodes - first)))
+        obs, returns, infos = [], [0.0] * len(wave), [{} for _ in wave]
+        for j in wave:
+            o, infos[j] = envs[j].reset(seed=seed + first + j)
+            trackers[j].reset(infos[j]["is_success"])
+            obs.append(o)
+        running = wave
         for _ in range(MAX_EPISODE_STEPS):
-            obs, reward, terminated, truncated, info = env.step(act(obs))
-            hit |= bool(info["is_success"])
-            ret += reward
-            if frames is not None and i == 0:
-                frames.append(env.render())
-            if terminated or truncated:
+            actions = act(stack_observations([obs[j] for j in running]))
+            still = []
+            for j, action in zip(running, actions, strict=True):
+                obs[j], reward, terminated, truncated, infos[j] = envs[j].step(action)
+                trackers[j].step(infos[j]["is_success"])
+                returns[j] += reward
+                if frames is not None and first + j == 0:
+                    frames.append(envs[j].render())
+                if not (terminated or truncated):
+                    still.append(j)
+            running = still
+            if not running:
                 break
-        final.append(bool(info["is_success"]))
-        anytime.append(hit)
-        returns.append(ret)
-    return EvalResult(float(np.mean(final)), float(np.mean(anytime)), float(np.mean(returns)), episodes)
+        for j in wave:
+            runs.append(
+                {"success": bool(infos[j]["is_success"]), "return": float(returns[j]), **trackers[j].result()}
+            )
+    stages = trackers[0].stages
+    return EvalResult(
+        success=float(np.mean([r["success"] for r in runs])),
+        success_any=float(np.mean([r["at_goal"] for r in runs])),
+        mean_return=float(np.mean([r["return"] for r in runs])),
+        episodes=episodes,
+        stages={name: float(np.mean([r[name] for r in runs])) for name in stages},
+        per_episode=runs,
+    )
+
+
+def stack_observations(observations: list[dict[str, Any]]) -> dict[str, Any]:
+    """Env observations (nested dicts of arrays) -> one dict of arrays with a leading dimension, as a
+    vector env returns them."""
+    first = observations[0]
+    if isinstance(first, dict):
+        return {k: stack_observations([o[k] for o in observations]) for k in first}
+    return np.stack(observations)
