@@ -94,7 +94,7 @@ def main() -> None:
         # a deterministic controller: one of the policy's actor networks on the policy's current encoder
         def act(obs):
             with torch.no_grad():
-                return net(policy.observation_features(ref_feat.lerobot_batch(obs))).cpu().numpy()[0]
+                return net(policy.observation_features(ref_feat.lerobot_batch(obs))).cpu().numpy()
 
         return act
 

@@ -1,6 +1,8 @@
 """Does the offline phase keep what the demos teach? Success at the end of the offline phase, per variant.
 
     python benchmarks/offline_phase.py [--task reach] [--obs state] [--seeds 0 1] [--offline-steps 5000]
+    python benchmarks/offline_phase.py --task pick_and_place --method o2o_demo_rl --variants bc method \
+        --offline-steps 2000 --eval-episodes 100
 
 Variants (each a config of the same trainer; online_steps=0, so only the offline phase runs):
   bc            pure behaviour cloning (alpha = 0: the actor loss is the BC term alone) — the reference
@@ -8,6 +10,9 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   td3bc_floorN  the same with mean|Q| floored at N in lambda (the deviation this project ships)
   o2o           the shipped O2O-TD3 defaults, unchanged (what the o2o benchmark cell's offline phase runs)
   o2o_privileged_critic  the same with policy.privileged_critic (the critics also read the true goal; sim only)
+  method        with --method M: the benchmark cell's own offline phase (configs/methods/M.json on the task's
+                config), and every other variant is applied on top of that config (so ``bc`` is pure BC on
+                the method's inputs, without hindsight goals: the reference its end of offline must reach)
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
 ``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
@@ -28,27 +33,48 @@ VARIANTS = {
     "td3bc_floor50": {"alpha": 2.5, "q_scale_floor": 50.0},
     "o2o": {},
     "o2o_privileged_critic": {"privileged_critic": True},
+    "method": {},
 }
+# pure BC clones the demos' own goals: hindsight goals would relabel what it imitates
+PURE_BC = {"her_ratio": 0.0, "best_of_actors": False}
 
 
 def run_cell(
-    task: str, obs: str, variant: str, seed: int, offline_steps: int, encoder: str | None, episodes: int
+    task: str,
+    obs: str,
+    variant: str,
+    seed: int,
+    offline_steps: int,
+    encoder: str | None,
+    episodes: int,
+    method: str | None = None,
 ) -> dict:
+    import draccus
+
     import lerobot_policy_o2o  # noqa: F401
+    from lerobot_o2o.bench.cells import compose
     from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig, train
+    from lerobot_o2o.utils.io import write_json
 
     out = Path(tempfile.mkdtemp(prefix="offline_phase_"))
-    cfg = TrainConfig(
-        task=task,
-        dataset=DatasetConfig(repo_id=f"lerobot_o2o/{task}_expert", root=f"datasets/{task}_expert"),
-        online_steps=0,
-        seed=seed,
-        eval=EvalConfig(episodes=episodes),
-        output_dir=str(out / "run"),
+    if method is None:
+        cfg = TrainConfig(
+            task=task,
+            dataset=DatasetConfig(repo_id=f"lerobot_o2o/{task}_expert", root=f"datasets/{task}_expert"),
+        )
+        cfg.policy.encoder_path = encoder if obs == "pixels" else None
+    else:
+        write_json(out / "config.json", compose(task, method, obs))
+        cfg = draccus.parse(TrainConfig, args=[f"--config_path={out / 'config.json'}"])
+    cfg.online_steps, cfg.seed, cfg.eval, cfg.output_dir = (
+        0,
+        seed,
+        EvalConfig(episodes=episodes),
+        str(out / "run"),
     )
     cfg.policy.offline_steps = offline_steps
-    cfg.policy.encoder_path = encoder if obs == "pixels" else None
-    for k, v in VARIANTS[variant].items():
+    overrides = VARIANTS[variant] | (PURE_BC if method is not None and variant == "bc" else {})
+    for k, v in overrides.items():
         setattr(cfg.policy, k, v)
     run = train(cfg)
     row = json.loads((run / "eval.jsonl").read_text().splitlines()[0])
@@ -56,6 +82,7 @@ def run_cell(
     return {
         "success": row["success"],
         "success_any": row["success_any"],
+        **{k: v for k, v in row.items() if k.startswith("stage_")},
         "offline_steps": offline_steps,
         "eval_episodes": episodes,
     }
@@ -69,11 +96,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--offline-steps", type=int, default=5000)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    parser.add_argument("--method", default=None, help="configs/methods/<method>.json as the base config")
     parser.add_argument("--eval-episodes", type=int, default=20, help="evaluation episodes per cell")
     args = parser.parse_args()
     path = Path(f"benchmarks/results/offline_phase_{args.task}_{args.obs}.json")
     # pixel cells are keyed by their encoder too: the same variant on two encoders is two cells
     prefix = f"{Path(args.encoder).name}/" if args.obs == "pixels" and args.encoder else ""
+    prefix += f"{args.method}/" if args.method else ""
     suffix = "" if args.eval_episodes == 20 else f"/eval{args.eval_episodes}"
     results = json.loads(path.read_text()) if path.exists() else {}
     from lerobot_o2o.utils.io import write_json  # lazily, like the trainer: --help stays fast
@@ -84,7 +113,14 @@ def main() -> None:
             if key in results:
                 continue
             results[key] = run_cell(
-                args.task, args.obs, variant, seed, args.offline_steps, args.encoder, args.eval_episodes
+                args.task,
+                args.obs,
+                variant,
+                seed,
+                args.offline_steps,
+                args.encoder,
+                args.eval_episodes,
+                args.method,
             )
             write_json(path, results)
             print(key, results[key], flush=True)

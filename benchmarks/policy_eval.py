@@ -77,7 +77,7 @@ def main() -> None:
         start = time.perf_counter()
 
         def act(obs, f=featurizer):
-            return f.act(f.lerobot_batch(obs))[0]
+            return f.act(f.lerobot_batch(obs))
 
         result = evaluate(env, act, args.episodes, args.eval_seed)
         env.close()

@@ -293,7 +293,7 @@ def test_the_privileged_critic_reads_the_true_goal_and_the_actor_acts_without_it
     assert policy.config.actor_state_keys == ["observation.state"]
     assert policy.obs_dim == 16 + 10 + 6 and policy.actor_obs_dim == 16 + 10
     assert policy.actor[0][0].in_features == 16 + 10  # the actor's first layer never sees the true state
-    assert policy.critic.q1[0].in_features == 16 + 10 + 6 + 4
+    assert policy.critic.weights[0].shape[1] == 16 + 10 + 6 + 4
 
     images = {k: torch.rand(2, 3, 100, 100) for k in policy.config.camera_keys}
     state = torch.randn(2, 10)

@@ -112,3 +112,51 @@ def test_stored_encoder_inputs_follow_their_frames_and_must_match_on_resume():
     )
     again.load_state_dict(buf.state_dict())
     assert (again.frames[:5] == buf.frames[:5]).all()
+
+
+def episodes_buffer(lengths=(5, 7, 4)):
+    """Episodes of raw states [achieved xyz, goal xyz]: the achieved goal after step t of episode e is
+    (e, t, 0), the goal (9, 9, 9); rewards -1. Frames are shared within an episode, not across."""
+    buf = ReplayBuffer(capacity=sum(lengths), num_crops=1, feature_dim=0, state_dim=6, action_dim=4)
+    for e, n in enumerate(lengths):
+        prev = buf.add_frame(np.zeros((1, 0)), np.r_[e, -1, 0, 9, 9, 9])
+        for t in range(n):
+            nxt = buf.add_frame(np.zeros((1, 0)), np.r_[e, t, 0, 9, 9, 9])
+            buf.add_transition(prev, np.zeros(4), -1.0, nxt, False, demo=e == 0)
+            prev = nxt
+    return buf
+
+
+def test_hindsight_goals_come_from_later_in_the_same_episode_and_rewards_follow_them():
+    from lerobot_o2o.rl.buffer import Hindsight
+
+    def reward(achieved, goal):
+        return -(np.linalg.norm(achieved - goal, axis=-1) > 0.05).astype(np.float32)
+
+    buf = episodes_buffer()
+    her = Hindsight(ratio=1.0, achieved=[0, 1, 2], desired=[3, 4, 5], reward=reward)
+    b = buf.sample(2000, np.random.default_rng(0), hindsight=her)
+    obs, nxt = b.obs.numpy(), b.next_obs.numpy()
+    episode, step, goal = nxt[:, 0], nxt[:, 1], obs[:, 3:]
+    np.testing.assert_array_equal(goal, nxt[:, 3:])  # the same goal in both observations
+    assert (goal[:, 0] == episode).all()  # a goal this episode achieved ...
+    assert (goal[:, 1] >= step).all()  # ... at this step or later
+    lengths = np.array([5, 7, 4])[episode.astype(int)]
+    assert (goal[:, 1] < lengths).all() and (goal[:, 1] > step).any()
+    np.testing.assert_array_equal(b.reward.numpy(), np.where(goal[:, 1] == step, 0.0, -1.0))
+    # none relabelled: the stored goals and rewards
+    plain = buf.sample(100, np.random.default_rng(1), hindsight=Hindsight(0.0, [0, 1, 2], [3, 4, 5], reward))
+    assert (plain.obs[:, 3:] == 9).all() and (plain.reward == -1).all()
+    # a fraction: about that share relabelled
+    half = buf.sample(4000, np.random.default_rng(2), hindsight=Hindsight(0.5, [0, 1, 2], [3, 4, 5], reward))
+    assert 0.45 < (half.obs[:, 3] != 9).float().mean().item() < 0.55
+
+
+def test_episodes_are_rebuilt_when_a_checkpoint_is_loaded():
+    buf = episodes_buffer()
+    other = ReplayBuffer(capacity=16, num_crops=1, feature_dim=0, state_dim=6, action_dim=4)
+    other.load_state_dict(buf.state_dict())
+    n = buf.size
+    np.testing.assert_array_equal(other.episode[:n], buf.episode[:n])
+    np.testing.assert_array_equal(other.episode_last[:3], buf.episode_last[:3])
+    assert buf.episode_last[:3].tolist() == [4, 11, 15]

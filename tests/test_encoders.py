@@ -277,10 +277,13 @@ def test_encode_accepts_channels_last_numpy_floats_and_any_leading_shape(checkpo
     expected = encoder.encode(chw)
     hwc_numpy = {c: v.permute(0, 2, 3, 1).numpy() for c, v in chw.items()}
     lerobot_floats = {c: v.float() / 255 for c, v in chw.items()}  # what LeRobotDataset[i] returns
-    assert torch.equal(encoder.encode(hwc_numpy), expected)
-    assert torch.equal(encoder.encode(lerobot_floats), expected)
+    # the same numbers up to float rounding: other memory layouts and batch shapes may take other
+    # kernels, whose last bits differ between CPU models
+    torch.testing.assert_close(encoder.encode(hwc_numpy), expected, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(encoder.encode(lerobot_floats), expected, rtol=1e-5, atol=1e-5)
     grid = encoder.encode({c: v.reshape(2, 3, 3, SIZE, SIZE) for c, v in chw.items()})
-    assert grid.shape == (2, 3, 32) and torch.equal(grid.reshape(6, 32), expected)
+    assert grid.shape == (2, 3, 32)
+    torch.testing.assert_close(grid.reshape(6, 32), expected, rtol=1e-5, atol=1e-5)
     single = encoder.encode({c: v[0] for c, v in hwc_numpy.items()})  # one env observation
     assert single.shape == (32,) and torch.allclose(single, expected[0], atol=1e-5)
     with_extra = encoder.encode({**chw, "unused": torch.zeros(6, 3, 5, 5)})  # extra cameras ignored

@@ -107,8 +107,9 @@ def test_camera_subset_and_state_mode():
     env = O2OFetchEnv("push", obs_type="state")
     obs, info = env.reset(seed=0)
     assert set(obs) == {"agent_pos", "environment_state"}
+    assert obs["environment_state"].shape == (15,)
     np.testing.assert_allclose(
-        obs["environment_state"], np.r_[info["object_pos"], info["goal_pos"]], atol=1e-6
+        obs["environment_state"][:6], np.r_[info["object_pos"], info["goal_pos"]], atol=1e-6
     )
     env.close()
     env = O2OFetchEnv("reach", obs_type="pixels_agent_pos_env_state", image_size=SIZE)  # the diagnostic
@@ -167,3 +168,79 @@ def test_async_vector_env_with_two_workers():
     # different seeds, different goals: the goal views differ between the workers
     assert np.abs(obs["pixels"]["goal"][0].astype(int) - obs["pixels"]["goal"][1].astype(int)).mean() > 1
     vec.close()
+
+
+@pytest.mark.parametrize("task", ["push", "pick_and_place"])
+def test_state_mode_carries_the_stock_fetch_observation(task):
+    # agent_pos + environment_state hold everything in gymnasium-robotics' 25-d observation (what HER and
+    # its successors learn from), with the block's velocity in the world frame instead of the gripper's
+    env = O2OFetchEnv(task, obs_type="state")
+    env.reset(seed=3)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.5, -0.3, 0.2, 1.0], dtype=np.float32))
+    stock = env.sim._get_obs()["observation"]
+    env_state, agent_pos = obs["environment_state"], obs["agent_pos"]
+    np.testing.assert_allclose(agent_pos[:3], stock[0:3], atol=1e-6)  # gripper xyz
+    np.testing.assert_allclose(env_state[0:3], stock[3:6], atol=1e-6)  # block xyz
+    np.testing.assert_allclose(env_state[6:9], stock[11:14], atol=1e-6)  # block rotation
+    np.testing.assert_allclose(env_state[9:12], stock[14:17] + stock[20:23], atol=1e-6)  # block velocity
+    np.testing.assert_allclose(env_state[12:15], stock[17:20], atol=1e-6)  # block angular velocity
+    assert env.observation_space.contains(obs)
+    env.close()
+
+
+def test_compute_reward_is_the_stock_sparse_reward():
+    env = O2OFetchEnv("push", obs_type="state")
+    goal = np.zeros((3, 3))
+    achieved = np.array([[0.0, 0.0, 0.04], [0.0, 0.06, 0.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(env.compute_reward(achieved, goal), [0.0, -1.0, 0.0])
+    env.close()
+
+
+def _stages(task, act, seed):
+    from lerobot_o2o.envs.stages import StageTracker
+
+    env = O2OFetchEnv(task, obs_type="state")
+    tracker = StageTracker(env)
+    _, info = env.reset(seed=seed)
+    tracker.reset(info["is_success"])
+    for _ in range(50):
+        _, _, _, _, info = env.step(np.asarray(act(env.state), dtype=np.float32))
+        tracker.step(info["is_success"])
+    env.close()
+    return tracker.result()
+
+
+def test_stage_metrics_follow_an_expert_through_the_task_and_a_still_arm_nowhere():
+    from lerobot_o2o.experts import make_expert
+
+    for task, seed in (("pick_and_place", 1), ("push", 0)):
+        expert = make_expert(task, "expert", seed=0)
+        expert.reset()
+        reached = _stages(task, expert.act, seed)
+        assert all(reached.values()), (task, reached)  # seed 1's PickAndPlace goal is in the air
+        still = _stages(task, lambda state: np.zeros(4), seed)
+        assert not any(still.values()), (task, still)
+    assert list(_stages("reach", lambda state: np.zeros(4), 0)) == ["at_goal"]
+
+
+def test_episodes_evaluated_side_by_side_equal_one_at_a_time():
+    from lerobot_o2o.rl.evaluate import evaluate, make_policy_env, stack_observations
+
+    class StateConfig:  # what make_policy_env reads of a policy config
+        uses_pixels = False
+
+    def toward_goal(obs):  # a deterministic policy of the (stacked) observations
+        env_state = obs["environment_state"]
+        direction = np.clip(10 * (env_state[:, 3:6] - obs["agent_pos"][:, :3]), -1, 1)
+        return np.concatenate([direction, np.ones((len(direction), 1))], axis=1).astype(np.float32)
+
+    envs = [make_policy_env("reach", StateConfig()) for _ in range(3)]
+    side_by_side = evaluate(envs, toward_goal, episodes=5, seed=7)  # waves of 3 and 2
+    one_at_a_time = evaluate(envs[0], toward_goal, episodes=5, seed=7)
+    assert side_by_side.per_episode == one_at_a_time.per_episode
+    assert side_by_side.success == one_at_a_time.success > 0.5  # the policy works: the rows are not trivial
+    stacked = stack_observations([{"a": np.zeros(2), "b": {"c": np.ones(3)}}] * 4)
+    assert stacked["a"].shape == (4, 2) and stacked["b"]["c"].shape == (4, 3)
+    for env in envs:
+        env.close()

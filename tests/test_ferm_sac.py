@@ -84,8 +84,7 @@ def test_td_targets_are_clipped_to_the_reward_range():
     with torch.no_grad():
         for p in policy.critic_target.parameters():
             p.zero_()
-        policy.critic_target.q1[-1].bias.fill_(500.0)
-        policy.critic_target.q2[-1].bias.fill_(500.0)
+        policy.critic_target.biases[-1].fill_(500.0)
         for p in policy.critic.parameters():
             p.zero_()
     b = feature_batch()

@@ -1,5 +1,6 @@
 """O2O-TD3: the policy contract, the loss, and the offline → online trainer (state observations: fast)."""
 
+import itertools
 import json
 import math
 import shutil
@@ -86,15 +87,14 @@ def test_td_targets_are_clipped_to_the_reward_range():
     with torch.no_grad():
         for p in policy.critic_target.parameters():
             p.fill_(0.0)
-        policy.critic_target.q1[-1].bias.fill_(+5.0)  # a critic that believes in positive returns
-        policy.critic_target.q2[-1].bias.fill_(+5.0)
+        policy.critic_target.biases[-1].fill_(+5.0)  # critics that believe in positive returns
     b = feature_batch()
     b["reward"] = torch.zeros_like(b["reward"])
     with torch.no_grad():
-        q1, q2 = policy.critic(b["obs"], b["action"])
+        q = policy.critic(b["obs"], b["action"])
     _, info = policy.td3_loss(**b, bc_weight=1.0)
     # y = clip(0 + 0.9 * 5, -10, 0) = 0: the critic loss is the squared Q, not (Q - 4.5)^2
-    expected = (q1**2).mean() + (q2**2).mean()
+    expected = (q**2).mean(1).sum()
     assert info["critic_loss"] == pytest.approx(expected.item(), rel=1e-4)
 
 
@@ -180,6 +180,12 @@ def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(smok
     assert "explore_success" not in rows[1] and rows[2]["explore_success"] in (0.0, 1.0)
     header = (out / "eval.csv").read_text().splitlines()[0].split(",")
     assert {"train_critic_loss", "explore_episodes", "explore_success"} <= set(header)
+    # the stages each episode reached (Reach has one), per episode in eval.jsonl, averaged in both files
+    assert "stage_at_goal" in header and "per_episode" not in header
+    for row in rows:
+        assert len(row["per_episode"]) == 2 and set(row["per_episode"][0]) == {"success", "return", "at_goal"}
+        assert row["success"] == np.mean([e["success"] for e in row["per_episode"]])
+        assert row["stage_at_goal"] == row["success_any"]
     assert (out / "learning_curve.png").stat().st_size > 1000
     assert json.loads((out / "train_config.json").read_text())["policy"]["offline_steps"] == 20
     policy = O2OTD3Policy.from_pretrained(out / "policy")
@@ -560,23 +566,48 @@ def test_updates_per_step_keeps_the_schedule_on_env_steps(tmp_path):
 
 
 def test_state_std_is_floored_and_normalised_states_are_clipped():
-    from lerobot_o2o.policies.feature_policy import floor_state_std
-
-    policy = state_policy(state_std_floor=0.01, state_clip=10.0)
     stats = {
         "observation.state": {"mean": np.zeros(10), "std": np.array([0.08] * 3 + [1e-4, 0.0] + [0.005] * 5)},
+        "observation.environment_state": {"mean": np.ones(6), "std": np.full(6, 0.2)},
         "action": {"mean": np.zeros(4), "std": np.zeros(4)},
     }
-    floored = floor_state_std(policy.config, stats)
-    assert floored["observation.state"]["std"].min() == pytest.approx(0.01)
-    assert floored["observation.state"]["std"][0] == pytest.approx(0.08)  # real spreads are kept
-    assert floored["action"]["std"].max() == 0.0  # only the state inputs
+    policy = O2OTD3Policy(
+        state_config(O2OTD3Config, state_std_floor=0.01, state_clip=10.0), dataset_stats=stats
+    )
+    std = policy.state_input.std
+    assert std.min().item() == pytest.approx(0.01)
+    assert std[0].item() == pytest.approx(0.08) and std[10].item() == pytest.approx(0.2)  # real spreads kept
     assert stats["observation.state"]["std"][4] == 0.0  # the caller's stats are not modified
     batch = {
         "observation.state": torch.full((2, 10), 500.0),
-        "observation.environment_state": torch.zeros(2, 6),
+        "observation.environment_state": torch.ones(2, 6),
     }
-    assert policy.observation_features(batch).max().item() == 10.0
+    features = policy.observation_features(batch)
+    assert features.max().item() == 10.0 and features[:, 10:].abs().max().item() == 0.0
+
+
+def test_relative_positions_are_derived_in_metres_then_normalised():
+    stats = {
+        "observation.state": {"mean": np.zeros(10), "std": np.full(10, 0.1)},
+        "observation.environment_state": {"mean": np.zeros(6), "std": np.full(6, 0.1)},
+    }
+    policy = O2OTD3Policy(state_config(O2OTD3Config, relative_positions=True), dataset_stats=stats)
+    assert policy.obs_dim == 16 + 6 and policy.actor_obs_dim == 16 + 6
+    state, env_state = torch.zeros(1, 10), torch.zeros(1, 6)
+    state[0, :3] = torch.tensor([1.0, 1.0, 0.5])  # gripper
+    env_state[0] = torch.tensor([1.1, 1.0, 0.5, 1.1, 1.2, 0.5])  # block, goal
+    features = policy.observation_features(
+        {"observation.state": state, "observation.environment_state": env_state}
+    )
+    std = np.sqrt(0.02)  # a relative position's scale: sqrt(var_a + var_b)
+    np.testing.assert_allclose(
+        features[0, 16:19], np.array([0.1, 0.0, 0.0]) / std, atol=1e-5
+    )  # block - gripper
+    np.testing.assert_allclose(features[0, 19:22], np.array([0.0, 0.2, 0.0]) / std, atol=1e-5)  # goal - block
+    reach = O2OTD3Policy(
+        state_config(O2OTD3Config, relative_positions=True, achieved_goal="gripper"), dataset_stats=stats
+    )
+    assert reach.obs_dim == 16 + 3  # goal - gripper only: Reach has no block
 
 
 def test_online_episodes_end_at_fetchs_time_limit(smoke_run):
@@ -605,3 +636,132 @@ def test_a_checkpoint_from_before_a_field_existed_compares_equal():
     changed = json.loads(json.dumps(today))
     changed["policy"]["alpha"] = 0.5  # a real change still shows
     assert _current_defaults(changed, defaults)["policy"]["alpha"] == 0.5
+
+
+def test_train_and_act_read_the_same_state_features():
+    # One function (StateInput) turns raw states into what the networks read, whether the policy acts on
+    # an env observation or learns from the replay buffer: out-of-range values are clipped in both.
+    from lerobot_o2o.rl.buffer import ReplayBuffer
+    from lerobot_o2o.rl.observations import Featurizer
+
+    stats = {
+        "observation.state": {"mean": np.zeros(10), "std": np.full(10, 0.05)},
+        "observation.environment_state": {"mean": np.ones(6), "std": np.full(6, 0.1)},
+    }
+    policy = O2OTD3Policy(state_config(O2OTD3Config, relative_positions=True), dataset_stats=stats)
+    g = torch.Generator().manual_seed(0)
+    batch = {
+        "observation.state": torch.randn(6, 10, generator=g),  # up to ~40 std: clipped
+        "observation.environment_state": 1 + torch.randn(6, 6, generator=g) * 0.1,
+    }
+    featurizer = Featurizer(policy, preprocessor=None, num_crops=1, seed=0)
+    buffer = ReplayBuffer(10, 1, featurizer.feature_dim, featurizer.state_dim, 4)
+    frames = buffer.add_frames(*featurizer.frames(batch))
+    for a, b in itertools.pairwise(frames):
+        buffer.add_transition(a, np.zeros(4, np.float32), -1.0, b, False)
+    sampled = buffer.sample(64, np.random.default_rng(0))
+    obs, next_obs = policy.replay_observations(sampled)
+    acting = policy.observation_features(batch)
+    assert acting.abs().max().item() == policy.config.state_clip  # the clip is reached
+    # the stored raw gripper x identifies the frame each sample came from
+    by_x = {round(float(x), 4): i for i, x in enumerate(batch["observation.state"][:, 0])}
+    for stored, read in ((sampled.obs, obs), (sampled.next_obs, next_obs)):
+        rows = torch.tensor([by_x[round(float(x), 4)] for x in stored[:, 0]])
+        torch.testing.assert_close(read, acting[rows])
+    assert policy.select_action(batch).shape == (6, 4)
+
+
+def test_critic_ensemble_is_independent_networks_in_one_module():
+    from lerobot_o2o.policies.feature_policy import CriticEnsemble
+
+    torch.manual_seed(0)
+    critic = CriticEnsemble(5, 2, [8, 8], num_critics=4, layer_norm=True)
+    obs, action = torch.randn(3, 5), torch.randn(3, 2)
+    q = critic(obs, action)
+    assert q.shape == (4, 3)
+    for e in range(4):  # critic e by hand: Linear -> LayerNorm -> ReLU, twice, then Linear
+        h = torch.cat([obs, action], -1)
+        for i in range(2):
+            h = torch.relu(
+                torch.nn.functional.layer_norm(h @ critic.weights[i][e] + critic.biases[i][e], (8,))
+            )
+        torch.testing.assert_close(q[e], (h @ critic.weights[2][e] + critic.biases[2][e]).squeeze(-1))
+    assert not torch.allclose(q[0], q[1])  # initialised independently
+    assert critic(obs[None].expand(2, 3, 5), action[None].expand(2, 3, 2)).shape == (4, 2, 3)
+
+
+def test_target_is_the_min_of_the_twins_or_of_a_random_pair_and_the_actor_follows_q1_or_the_mean():
+    twins, ensemble = state_policy(), state_policy(num_critics=5)
+    q = torch.tensor([[1.0, -2.0], [0.0, 3.0]])
+    torch.testing.assert_close(twins.target_value(q), torch.tensor([0.0, -2.0]))
+    torch.testing.assert_close(twins.actor_value(q), q[0])
+    q5 = torch.arange(5.0)[:, None].expand(5, 3)
+    pair_min = ensemble.target_value(q5)
+    assert pair_min.shape == (3,) and pair_min[0].item() in {0.0, 1.0, 2.0, 3.0}
+    torch.testing.assert_close(ensemble.actor_value(q5), torch.full((3,), 2.0))
+    with pytest.raises(ValueError, match="num_critics=1"):
+        state_policy(num_critics=1)
+
+
+def test_q_filter_keeps_the_bc_term_only_where_the_critic_prefers_the_demo_action_online():
+    policy = state_policy(bc_q_filter=True)
+    b = feature_batch(n=64)
+    demo = torch.ones(64, dtype=torch.bool)
+    with torch.no_grad():
+        pi = policy.actor(b["obs"])
+        prefers_demo = policy.actor_value(policy.critic(b["obs"], b["action"])) > policy.actor_value(
+            policy.critic(b["obs"], pi)
+        )
+        sq = ((pi - b["action"]) ** 2).mean(-1)
+    assert 0 < prefers_demo.sum() < 64  # a random critic prefers some demo actions, not all
+    _, online = policy.td3_loss(**b, bc_weight=1.0, is_demo=demo)
+    assert online["bc_mse"] == pytest.approx((sq * prefers_demo).mean().item(), rel=1e-5)
+    assert online["bc_kept"] == pytest.approx(prefers_demo.float().mean().item())  # all 64 are demos
+    policy.num_updates.zero_()
+    _, offline = policy.td3_loss(**b, bc_weight=1.0, is_demo=demo, offline=True)
+    assert offline["bc_mse"] == pytest.approx(sq.mean().item(), rel=1e-5)  # offline: no filter
+
+
+def test_best_of_actors_acts_and_bootstraps_with_the_action_the_critic_values_more():
+    policy = state_policy(best_of_actors=True, anchor_offline_actor=False)
+    b = feature_batch(n=16)
+    rng = np.random.default_rng(0)
+    assert not policy.uses_best_of_actors  # the end of offline: one actor
+    policy.explore(b["obs"][:1], t=policy.config.offline_steps + 1, rng=rng)  # online: freezes it
+    assert policy.uses_best_of_actors
+    with torch.no_grad():
+        for p in policy.actor.parameters():
+            p.add_(0.3 * torch.randn_like(p))  # the RL actor moves on; the offline one stays
+        rl, offline = policy.actor(b["obs"]), policy.actor_offline(b["obs"])
+        q_rl = policy.actor_value(policy.critic(b["obs"], rl))
+        q_off = policy.actor_value(policy.critic(b["obs"], offline))
+    chosen = policy.act(b["obs"])
+    expected = torch.where((q_off > q_rl).unsqueeze(-1), offline, rl)
+    torch.testing.assert_close(chosen, expected)
+    assert 0 < (q_off > q_rl).sum() < 16  # both actors win somewhere
+    explored = policy.explore(b["obs"], t=policy.config.offline_steps + 100, rng=rng)
+    assert explored.shape == (16, 4) and np.abs(explored).max() <= 1.0
+
+
+def test_bc_weight_floor_keeps_the_bc_term_online_and_leaves_exploration_to_the_schedule():
+    policy = state_policy(bc_weight_floor=0.5, offline_steps=10, transition_steps=10)
+    assert [policy.bc_weight(t) for t in (5, 15, 30)] == [1.0, 0.5, 0.5]
+    assert policy.schedule.exploration_scale(30) == 1.0
+    with pytest.raises(ValueError, match="bc_weight_floor"):
+        state_policy(bc_weight_floor=2.0)
+
+
+def test_state_statistics_are_fitted_to_the_demo_frames_relative_positions_included():
+    policy = O2OTD3Policy(state_config(O2OTD3Config, relative_positions=True))
+    g = torch.Generator().manual_seed(0)
+    gripper = torch.rand(200, 3, generator=g)
+    raw = torch.zeros(200, 16)
+    raw[:, :3] = gripper
+    raw[:, 10:13] = gripper + 0.02 * torch.randn(200, 3, generator=g)  # the block stays near the gripper
+    raw[:, 13:16] = 1.0  # one goal
+    policy.state_input.fit(raw)
+    block_minus_gripper = raw[:, 10:13] - raw[:, :3]
+    torch.testing.assert_close(policy.state_input.std[16:19], block_minus_gripper.std(0, correction=0))
+    assert policy.state_input.std[16:19].max() < 0.03 < policy.state_input.std[10:13].min()
+    assert policy.state_input.std[13:16].min() == pytest.approx(0.01)  # constant: the floor
+    torch.testing.assert_close(policy.state_input.mean[:16], raw.mean(0))

@@ -1,7 +1,8 @@
 """One benchmark cell = one ``lerobot-o2o-train`` run of a method on a task with a seed.
 
 A method is ``configs/methods/<method>.json``: overrides applied to the task's training config
-(``configs/o2o/<task>.json`` for pixels, ``<task>_state.json`` for state observations). The run lives in
+(``configs/o2o/<task>.json`` for pixels, ``<task>_state.json`` for state observations), on top of those of
+the method it names as its ``"base"`` if any. The run lives in
 ``outputs/benchmark/<task>/<cell>/seed<k>/`` (checkpoints: a killed cell resumes when run again); when it
 ends, its light results (eval log, resolved config, summary, curve) are copied to
 ``benchmarks/results/<task>/<cell>/seed<k>/``, where ``<cell>`` is the method, with ``_state`` appended for
@@ -24,7 +25,14 @@ log = logging.getLogger(__name__)
 ROOT = Path(__file__).resolve().parents[2]
 METHODS_DIR = ROOT / "configs" / "methods"
 TASK_CONFIGS = ROOT / "configs" / "o2o"
-RESULT_FILES = ("eval.csv", "eval.jsonl", "train_config.json", "summary.json", "learning_curve.png")
+RESULT_FILES = (
+    "eval.csv",
+    "eval.jsonl",
+    "train_config.json",
+    "provenance.json",
+    "summary.json",
+    "learning_curve.png",
+)
 # The policy fields a method that switches policy type keeps from the task config.
 SHARED_POLICY_FIELDS = (
     "encoder_path",
@@ -33,6 +41,7 @@ SHARED_POLICY_FIELDS = (
     "finetune_encoder",
     "frozen_conv_layers",
     "encoder_tau",
+    "achieved_goal",
 )
 
 
@@ -74,8 +83,19 @@ def compose(task: str, method: str, obs: str = "state") -> dict[str, Any]:
     base_path = TASK_CONFIGS / (f"{task}.json" if obs == "pixels" else f"{task}_state.json")
     if not base_path.exists():
         raise ValueError(f"no training config for task {task!r} ({base_path})")
-    overrides = json.loads(json.dumps(spec["overrides"]).replace("{task}", task))
+    overrides = json.loads(json.dumps(method_overrides(method)).replace("{task}", task))
     return _merge(json.loads(base_path.read_text()), overrides)
+
+
+def method_overrides(method: str) -> dict[str, Any]:
+    """A method's overrides, on top of those of the method its config names as ``"base"`` (an ablation
+    states only what it changes)."""
+    spec = load_method(method)
+    if "base" not in spec:
+        return spec["overrides"]
+    if spec["base"] == method:
+        raise ValueError(f"method {method!r} names itself as its base")
+    return _merge(method_overrides(spec["base"]), spec["overrides"])
 
 
 def run_cell(

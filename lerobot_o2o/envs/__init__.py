@@ -10,8 +10,10 @@ import os
 # tries glfw, which fails without a display. `MUJOCO_GL=osmesa` (or a display + glfw) still wins if set.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+
 from gymnasium.envs.registration import register, registry
 
+from lerobot_o2o.envs import quiet  # noqa: F401  (before gymnasium-robotics is imported)
 from lerobot_o2o.envs.cameras import CAMERA_NAMES
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS, TASKS, O2OFetchEnv, check_cameras, check_task
 from lerobot_o2o.envs.state import FetchState

@@ -6,11 +6,17 @@ turns a LeRobot batch into the ``(..., obs_dim)`` feature vector that actor and 
 buffer, trainer and evaluation (``lerobot_o2o.rl``) only talk to this interface, so O2O-TD3 and FERM-SAC
 share them. With ``finetune_encoder`` the critic's loss also trains the encoder (FERM): the buffer then keeps
 the encoder's input (``replay_frames``) and each update encodes it (``replay_observations``).
+
+Low-dimensional inputs reach the policy *raw* (LeRobot's preprocessor only batches them) and one module,
+:class:`StateInput`, turns them into the normalised, clipped vector the networks read — when acting and
+when training from the replay buffer, which stores them raw. So train and act see the same numbers, and
+hindsight relabelling (HER) can swap the goal in metres before anything is derived from it.
 """
 
 from __future__ import annotations
 
 import copy
+import itertools
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -20,10 +26,13 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
+from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
+
 if TYPE_CHECKING:
     from lerobot_o2o.rl.buffer import Batch
 
 STATE_KEYS = ("observation.state", "observation.environment_state")
+ACHIEVED_GOALS = ("block", "gripper")
 
 
 @dataclass
@@ -71,13 +80,23 @@ class FeaturePolicyConfig(PreTrainedConfig):
     # Normalised states are clipped to [-state_clip, state_clip] (HER's clip_range idea; 0 = no clip):
     # the demo statistics cover a narrow slice of what online exploration visits.
     state_clip: float = 10.0
-    # Images pass unchanged (the encoder takes uint8-range images itself); states are mean/std normalised
-    # with the dataset's statistics; Fetch actions are already in [-1, 1].
+    # State mode: also feed the block's position relative to the gripper and the goal's relative to what
+    # must reach it (goal - block; goal - gripper on Reach), in metres, normalised like the rest. The same
+    # relative configuration then gives the same input anywhere on the table, which is what 10 demos need
+    # to generalise from. False = the stored vectors alone (the paper's state baseline).
+    relative_positions: bool = False
+    # What the goal is compared with: "block" (Push, PickAndPlace) or "gripper" (Reach). The relative
+    # positions and hindsight relabelling (O2OTD3Config.her_ratio) read it.
+    achieved_goal: str = "block"
+    # Every input passes LeRobot's preprocessor unchanged (batched, on the device): images go to the
+    # encoder as they are, Fetch actions are in [-1, 1] already, and the states are normalised inside the
+    # policy (StateInput, with the dataset's statistics saved in its weights) so that acting and training
+    # from the replay buffer share one function.
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "VISUAL": NormalizationMode.IDENTITY,
-            "STATE": NormalizationMode.MEAN_STD,
-            "ENV": NormalizationMode.MEAN_STD,
+            "STATE": NormalizationMode.IDENTITY,
+            "ENV": NormalizationMode.IDENTITY,
             "ACTION": NormalizationMode.IDENTITY,
         }
     )
@@ -118,6 +137,12 @@ class FeaturePolicyConfig(PreTrainedConfig):
                 "privileged_critic and privileged_environment_state both set: the first keeps the true "
                 "state from the actor, the second gives it to the actor too; choose one"
             )
+        if self.achieved_goal not in ACHIEVED_GOALS:
+            raise ValueError(f"achieved_goal={self.achieved_goal!r}: choose one of {list(ACHIEVED_GOALS)}")
+        if self.state_std_floor < 0 or self.state_clip < 0:
+            raise ValueError(
+                f"state_std_floor={self.state_std_floor}, state_clip={self.state_clip}: use values >= 0"
+            )
 
     def validate_features(self) -> None:
         if self.action_feature is None or tuple(self.action_feature.shape) != (4,):
@@ -134,6 +159,11 @@ class FeaturePolicyConfig(PreTrainedConfig):
         elif not any(k in self.input_features for k in STATE_KEYS):
             raise ValueError(
                 f"state mode needs one of {list(STATE_KEYS)} among the inputs, found {list(self.input_features)}"
+            )
+        if self.relative_positions and not set(STATE_KEYS) <= set(self.state_keys):
+            raise ValueError(
+                f"relative_positions needs both {list(STATE_KEYS)} among the policy's state inputs (the "
+                f"state mode, or privileged state), it reads {self.state_keys}: set relative_positions=false"
             )
 
     @property
@@ -167,21 +197,79 @@ class FeaturePolicyConfig(PreTrainedConfig):
         return [k for k, ft in self.input_features.items() if ft.type is FeatureType.VISUAL]
 
 
-def floor_state_std(config: FeaturePolicyConfig, stats: dict[str, dict[str, Any]] | None) -> Any:
-    """Dataset statistics with the std of the policy's state inputs floored at ``config.state_std_floor``."""
-    if stats is None or not config.state_std_floor:
-        return stats
-    out = dict(stats)
-    for key in STATE_KEYS:
-        if key in out and "std" in out[key]:
-            std = out[key]["std"]
-            floored = (
-                std.clamp(min=config.state_std_floor)
-                if isinstance(std, torch.Tensor)
-                else np.maximum(np.asarray(std), config.state_std_floor)
-            )
-            out[key] = {**out[key], "std": floored}
-    return out
+class StateInput(nn.Module):
+    """Raw low-dimensional inputs -> the normalised, clipped vector the networks read (the one function for
+    acting and for training from the replay buffer).
+
+    The raw vector is the policy's ``state_keys`` side by side (what the buffer stores). With
+    ``relative_positions`` it gains block - gripper (block tasks) and goal - achieved goal, in metres. Each
+    entry is then standardised with a mean and a floored std and clipped to ``state_clip``. The statistics
+    are buffers, saved in the policy's weights and restored by ``from_pretrained``. ``lerobot-o2o-train``
+    fits them to the demo frames (:meth:`fit`); built from a dataset's per-feature statistics alone (as
+    ``lerobot-train`` builds a policy), a relative position gets mean_a - mean_b and sqrt(var_a + var_b),
+    a cruder scale: the block is within 2 cm of the gripper through most of a PickAndPlace demo, while
+    both move over ~10 cm.
+    """
+
+    def __init__(self, config: FeaturePolicyConfig, dataset_stats: dict[str, dict[str, Any]] | None = None):
+        super().__init__()
+        self.clip = config.state_clip
+        widths = [config.input_features[k].shape[0] for k in config.state_keys]
+        self.offsets = dict(zip(config.state_keys, np.cumsum([0, *widths[:-1]]).tolist(), strict=True))
+        self.raw_dim = int(sum(widths))
+        self.actor_raw_dim = int(sum(config.input_features[k].shape[0] for k in config.actor_state_keys))
+        # (a, b) column pairs: a relative position is raw[a] - raw[b]
+        self.pairs: list[tuple[list[int], list[int]]] = []
+        if config.relative_positions:
+            gripper = self.columns("observation.state", GRIPPER_COLUMNS)
+            achieved = gripper
+            if config.achieved_goal == "block":
+                achieved = self.columns("observation.environment_state", BLOCK_COLUMNS)
+                self.pairs.append((achieved, gripper))
+            self.pairs.append((self.columns("observation.environment_state", GOAL_COLUMNS), achieved))
+        self.dim = self.raw_dim + 3 * len(self.pairs)
+        mean, std = torch.zeros(self.dim), torch.ones(self.dim)
+        if dataset_stats is not None:
+            raw_mean = torch.cat([_stat(dataset_stats, k, "mean") for k in config.state_keys])
+            raw_std = torch.cat([_stat(dataset_stats, k, "std") for k in config.state_keys])
+            rel_mean = [raw_mean[a] - raw_mean[b] for a, b in self.pairs]
+            rel_std = [(raw_std[a] ** 2 + raw_std[b] ** 2).sqrt() for a, b in self.pairs]
+            mean = torch.cat([raw_mean, *rel_mean])
+            std = torch.cat([raw_std, *rel_std]).clamp(min=config.state_std_floor or 1e-8)
+        self.register_buffer("mean", mean)
+        self.register_buffer("std", std)
+        self.std_floor = config.state_std_floor or 1e-8
+
+    @torch.no_grad()
+    def fit(self, raw: Tensor) -> None:
+        """Set the statistics from raw frames ``(N, raw_dim)`` (the demos), derived entries included."""
+        derived = torch.cat([raw, *(raw[..., a] - raw[..., b] for a, b in self.pairs)], dim=-1)
+        self.mean.copy_(derived.mean(0))
+        self.std.copy_(derived.std(0, correction=0).clamp(min=self.std_floor))
+
+    def columns(self, key: str, columns: slice) -> list[int]:
+        """Indices in the raw vector of ``columns`` of input ``key``."""
+        if key not in self.offsets:
+            raise ValueError(f"{key} is not among the policy's state inputs {list(self.offsets)}")
+        return list(range(self.offsets[key] + columns.start, self.offsets[key] + columns.stop))
+
+    def forward(self, raw: Tensor) -> Tensor:
+        """``(..., raw_dim)`` -> ``(..., dim)``; or the actor's prefix ``(..., actor_raw_dim)`` -> its
+        normalised prefix (the actor reads no privileged state, so none of it is derived)."""
+        n = raw.shape[-1]
+        if n == self.raw_dim:
+            raw = torch.cat([raw, *(raw[..., a] - raw[..., b] for a, b in self.pairs)], dim=-1)
+            n = self.dim
+        elif n != self.actor_raw_dim:
+            raise ValueError(f"raw state of width {n}: expected {self.raw_dim} (or {self.actor_raw_dim})")
+        x = (raw - self.mean[:n]) / self.std[:n]
+        return x.clamp(-self.clip, self.clip) if self.clip else x
+
+
+def _stat(stats: dict[str, dict[str, Any]], key: str, name: str) -> Tensor:
+    if key not in stats or name not in stats[key]:
+        raise ValueError(f"the dataset statistics have no {name} of {key}: recompute the dataset's stats")
+    return torch.as_tensor(np.asarray(stats[key][name], dtype=np.float32)).reshape(-1)
 
 
 def mlp(in_dim: int, out_dim: int, hidden: list[int], layer_norm: bool = False) -> nn.Sequential:
@@ -193,15 +281,40 @@ def mlp(in_dim: int, out_dim: int, hidden: list[int], layer_norm: bool = False) 
     return nn.Sequential(*layers)
 
 
-class TwinCritic(nn.Module):
-    def __init__(self, obs_dim: int, action_dim: int, hidden: list[int], layer_norm: bool = False):
-        super().__init__()
-        self.q1 = mlp(obs_dim + action_dim, 1, hidden, layer_norm)
-        self.q2 = mlp(obs_dim + action_dim, 1, hidden, layer_norm)
+class CriticEnsemble(nn.Module):
+    """``num_critics`` Q-networks computed as one batched module (their weights stacked, one ``baddbmm`` per
+    layer): 2 is TD3's and SAC's twin critics, more is an RLPD/REDQ ensemble at little more than one
+    network's Python overhead. ``forward`` returns ``(num_critics, ...)``."""
 
-    def forward(self, obs: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+    def __init__(
+        self, obs_dim: int, action_dim: int, hidden: list[int], num_critics: int = 2, layer_norm: bool = False
+    ):
+        super().__init__()
+        dims = [obs_dim + action_dim, *hidden, 1]
+        self.num_critics = num_critics
+        self.layer_norm = layer_norm
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in itertools.pairwise(dims):
+            # nn.Linear's initialisation, independently per critic
+            bound = 1.0 / np.sqrt(fan_in)
+            self.weights.append(
+                nn.Parameter(torch.empty(num_critics, fan_in, fan_out).uniform_(-bound, bound))
+            )
+            self.biases.append(nn.Parameter(torch.empty(num_critics, 1, fan_out).uniform_(-bound, bound)))
+
+    def forward(self, obs: Tensor, action: Tensor) -> Tensor:
         x = torch.cat([obs, action], dim=-1)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+        lead = x.shape[:-1]
+        h = x.reshape(1, -1, x.shape[-1]).expand(self.num_critics, -1, -1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                if self.layer_norm:
+                    h = nn.functional.layer_norm(h, h.shape[-1:])
+                h = torch.relu(h)
+        return h.reshape(self.num_critics, *lead)
 
 
 class FeaturePolicy(PreTrainedPolicy):
@@ -210,21 +323,21 @@ class FeaturePolicy(PreTrainedPolicy):
     config_class = FeaturePolicyConfig  # LeRobot requires one; subclasses set their own
     name = "feature_policy"
 
-    def __init__(self, config: FeaturePolicyConfig):
+    def __init__(self, config: FeaturePolicyConfig, dataset_stats: dict[str, dict[str, Any]] | None = None):
         super().__init__(config)
         config.validate_features()
         self.config = config
+        self.state_input = StateInput(config, dataset_stats)
         self.encoder = self._make_encoder() if config.uses_pixels else None
         # Fine-tuning: the TD targets read an EMA copy of the encoder (saved with the policy).
         self.encoder_target = None
         if self.encoder is not None and config.finetune_encoder:
             self.encoder_target = copy.deepcopy(self.encoder).requires_grad_(False)
         feature_dim = self.encoder.feature_dim if self.encoder is not None else 0
-        self.obs_dim = feature_dim + sum(config.input_features[k].shape[0] for k in config.state_keys)
+        self.obs_dim = feature_dim + self.state_input.dim
         # The actor's input: a prefix of the critics' (all of it unless privileged_critic).
-        self.actor_obs_dim = feature_dim + sum(
-            config.input_features[k].shape[0] for k in config.actor_state_keys
-        )
+        actor_state_dim = self.state_input.dim if config.actor_state_keys == config.state_keys else None
+        self.actor_obs_dim = feature_dim + (actor_state_dim or self.state_input.actor_raw_dim)
         self.action_dim = config.action_feature.shape[0]
 
     def _make_encoder(self) -> nn.Module:
@@ -284,16 +397,18 @@ class FeaturePolicy(PreTrainedPolicy):
         """The actor's part of critic-side features (a no-op on features that are the actor's already)."""
         return features[..., : self.actor_obs_dim]
 
-    def states(self, batch: dict[str, Tensor], keys: list[str] | None = None) -> Tensor:
-        """The normalised low-dimensional inputs (``state_keys`` unless given), clipped (``state_clip``),
-        side by side ``(..., S)``."""
-        clip = self.config.state_clip
+    def raw_states(self, batch: dict[str, Tensor], keys: list[str] | None = None) -> Tensor:
+        """The raw low-dimensional inputs (``state_keys`` unless given) side by side ``(..., S)``: what the
+        replay buffer stores."""
         keys = self.config.state_keys if keys is None else keys
-        parts = [batch[k].clamp(-clip, clip) if clip else batch[k] for k in keys]
-        if parts:
-            return torch.cat(parts, dim=-1)
+        if keys:
+            return torch.cat([batch[k].float() for k in keys], dim=-1)
         images = batch[self.config.camera_keys[0]]  # no state inputs: an empty (..., 0)
         return images.new_zeros(*images.shape[:-3], 0, dtype=torch.float32)
+
+    def states(self, batch: dict[str, Tensor], keys: list[str] | None = None) -> Tensor:
+        """The normalised, clipped low-dimensional inputs the networks read (:class:`StateInput`)."""
+        return self.state_input(self.raw_states(batch, keys))
 
     # -- what lerobot-o2o-train's replay buffer stores per frame --------------------------------------
     @property
@@ -313,21 +428,27 @@ class FeaturePolicy(PreTrainedPolicy):
         layers = self.config.frozen_conv_layers
         return self.encoder.maps(stacked, layers).half() if layers else stacked
 
-    def replay_features(self, frames: Tensor, states: Tensor, target: bool = False) -> Tensor:
-        """Stored frames (:meth:`replay_frames`) and states -> ``(B, obs_dim)`` features through a random crop
-        and the learning layers, with gradient (or through the target encoder, without)."""
+    def replay_features(self, frames: Tensor, raw_states: Tensor, target: bool = False) -> Tensor:
+        """Stored frames (:meth:`replay_frames`) and raw states -> ``(B, obs_dim)`` features through a random
+        crop and the learning layers, with gradient (or through the target encoder, without)."""
         encoder = self.encoder_target if target else self.encoder
         with torch.set_grad_enabled(torch.is_grad_enabled() and not target):
             encoded = encoder.encode_maps(frames, self.config.frozen_conv_layers, random_crop=True)
-        return torch.cat([encoded, states], dim=-1)
+        return torch.cat([encoded, self.state_input(raw_states)], dim=-1)
 
     def replay_observations(self, b: Batch) -> tuple[Tensor, Tensor]:
-        """A replay batch's (obs, next_obs) features: stored as features already, or encoded here."""
+        """A replay batch's (obs, next_obs) features. The buffer stores crop features (or, fine-tuning, the
+        encoder's input frames) and the *raw* states; the states are normalised here, as when acting."""
         if b.obs_frames is None:
-            return b.obs, b.next_obs
+            return self.stored_features(b.obs), self.stored_features(b.next_obs)
         return self.replay_features(b.obs_frames, b.obs), self.replay_features(
             b.next_frames, b.next_obs, True
         )
+
+    def stored_features(self, stored: Tensor) -> Tensor:
+        """``(B, F + raw_dim)`` stored crop features and raw states -> ``(B, obs_dim)``."""
+        split = stored.shape[-1] - self.state_input.raw_dim
+        return torch.cat([stored[..., :split], self.state_input(stored[..., split:])], dim=-1)
 
     @torch.no_grad()
     def update_encoder_target(self) -> None:
@@ -380,11 +501,12 @@ class FeaturePolicy(PreTrainedPolicy):
     def critic_loss(
         self, obs: Tensor, action: Tensor, y: Tensor, valid: Tensor | None
     ) -> tuple[Tensor, Tensor]:
-        """Both critics' squared TD errors averaged over the valid samples; also returns Q1."""
+        """Every critic's squared TD error, summed over critics and averaged over the valid samples; also
+        returns the critics' Q(s, a) ``(num_critics, B)``."""
         valid = torch.ones_like(y) if valid is None else valid.float()
-        q1, q2 = self.critic(obs, action)
-        loss = (((q1 - y) ** 2 + (q2 - y) ** 2) * valid).sum() / valid.sum().clamp(min=1.0)
-        return loss, q1
+        q = self.critic(obs, action)
+        loss = (((q - y) ** 2).sum(0) * valid).sum() / valid.sum().clamp(min=1.0)
+        return loss, q
 
     def lerobot_train_batch(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """``lerobot-train``'s batch of (o_t, o_t+1) pairs (``observation_delta_indices``) as transitions."""
@@ -409,10 +531,8 @@ class FeaturePolicy(PreTrainedPolicy):
 
 
 def make_feature_policy_pre_post_processors(config: FeaturePolicyConfig, dataset_stats: Any = None):
-    """LeRobot's default pipeline (rename, batch, device, normalise; unnormalise, to CPU) on statistics whose
-    state std is floored (``state_std_floor``)."""
+    """LeRobot's default pipeline (rename, batch, device; to CPU). Its normaliser steps pass every input
+    unchanged (``normalization_mapping``): the policy normalises its states itself (:class:`StateInput`)."""
     from lerobot.processor import make_default_pre_post_processors
 
-    return make_default_pre_post_processors(
-        config, floor_state_std(config, dataset_stats), normalizer_device=config.device
-    )
+    return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)

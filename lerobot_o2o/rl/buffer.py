@@ -9,6 +9,11 @@ next observation, which is DrQ/CURL's random-crop augmentation without running t
 Memory per frame with the three-camera default: 4 crops x 256 x float16 = 2 KB (vs ~254 KB for LeRobot's
 float32 image buffer), so a 200k-step run fits in ~0.5 GB.
 
+States are stored *raw* (metres, as the env gives them): the policy normalises them when it reads a batch
+(``FeaturePolicy.replay_observations``), with the function it acts with. Transitions that continue one
+another (a transition's observation is the previous one's next observation) form an episode, which is
+what hindsight relabelling (:class:`Hindsight`, HER's "future" strategy) draws its goals from.
+
 When the policy fine-tunes its encoder, features change with every update and cannot be stored. A frame
 then also holds the encoder's *input* (``frame_shape``: the frozen convs' maps over the whole image, float16,
 or the uint8 views), one per frame, cropped and encoded by the policy at sampling time
@@ -17,6 +22,7 @@ or the uint8 views), one per frame, cropped and encoded by the policy at samplin
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +42,18 @@ class Batch:
     # (B, *frame_shape) the stored encoder inputs of obs / next_obs (fine-tuning); None otherwise
     obs_frames: torch.Tensor | None = None
     next_frames: torch.Tensor | None = None
+
+
+@dataclass(frozen=True)
+class Hindsight:
+    """HER's "future" relabelling (``O2OTD3Config.her_ratio``): ``ratio`` of a batch gets as its goal the
+    achieved goal after a uniformly drawn later (or the same) transition of its episode, in both its
+    observation and next observation, and the reward ``reward(achieved_next, goal)``."""
+
+    ratio: float
+    achieved: list[int]  # columns of the raw state that hold the achieved goal (block or gripper xyz)
+    desired: list[int]  # columns of the raw state that hold the goal
+    reward: Callable[[np.ndarray, np.ndarray], np.ndarray]  # the env's compute_reward(achieved, goal)
 
 
 class ReplayBuffer:
@@ -61,6 +79,8 @@ class ReplayBuffer:
         self.rewards = np.zeros(capacity, dtype=np.float32)
         self.terminals = np.zeros(capacity, dtype=np.float32)
         self.is_demo = np.zeros(capacity, dtype=bool)
+        self.episode = np.zeros(capacity, dtype=np.int64)  # per transition: its episode's id
+        self.episode_last = np.zeros(capacity, dtype=np.int64)  # per episode id: its newest transition
         self.num_frames = 0
         self.size = 0
 
@@ -99,6 +119,9 @@ class ReplayBuffer:
         i = self.size
         self.obs_idx[i], self.next_idx[i] = obs, next_obs
         self.actions[i], self.rewards[i], self.terminals[i], self.is_demo[i] = action, reward, terminal, demo
+        continues = i > 0 and self.next_idx[i - 1] == obs and not self.terminals[i - 1]
+        self.episode[i] = self.episode[i - 1] if continues else (self.episode[i - 1] + 1 if i else 0)
+        self.episode_last[self.episode[i]] = i
         self.size += 1
 
     @property
@@ -114,12 +137,14 @@ class ReplayBuffer:
         demo_ratio: float | None = None,
         n_step: int = 1,
         gamma: float = 0.99,
+        hindsight: Hindsight | None = None,
     ) -> Batch:
         """``demo_ratio=None``: uniform over all transitions (demos included: the buffer starts with them).
         Otherwise that fraction of the batch is drawn from the demos and the rest from online data.
 
         ``n_step > 1``: each sample sums up to ``n_step`` discounted rewards along its episode (stopping at a
-        terminal, the episode's end or the newest transition) and bootstraps from the frame reached."""
+        terminal, the episode's end or the newest transition) and bootstraps from the frame reached.
+        ``hindsight``: relabel a share of the batch with goals achieved later in its episode (HER)."""
         demos = self.num_demos
         if demo_ratio is None or demos in (0, self.size):
             idx = rng.integers(0, self.size, batch_size)
@@ -132,11 +157,14 @@ class ReplayBuffer:
         k_next = rng.integers(0, self.num_crops, batch_size)
         reward, last, discount = self._n_step(idx, n_step, gamma)
         obs_frames, next_frames = self.obs_idx[idx], self.next_idx[last]
+        states, next_states = self.states[obs_frames], self.states[next_frames]
+        if hindsight is not None and hindsight.ratio > 0:
+            reward = self._relabel(idx, states, next_states, reward, hindsight, rng)
         return Batch(
-            obs=self._features(obs_frames, k_obs, device),
+            obs=self._features(obs_frames, k_obs, states, device),
             action=torch.as_tensor(self.actions[idx], device=device),
             reward=torch.as_tensor(reward, device=device),
-            next_obs=self._features(next_frames, k_next, device),
+            next_obs=self._features(next_frames, k_next, next_states, device),
             terminal=torch.as_tensor(self.terminals[last], device=device),
             is_demo=torch.as_tensor(self.is_demo[idx], device=device),
             discount=None if n_step == 1 else torch.as_tensor(discount, device=device),
@@ -160,9 +188,32 @@ class ReplayBuffer:
             alive &= self.terminals[last] == 0
         return reward, last, discount
 
-    def _features(self, frames: np.ndarray, crops: np.ndarray, device) -> torch.Tensor:
+    def _relabel(
+        self,
+        idx: np.ndarray,
+        states: np.ndarray,
+        next_states: np.ndarray,
+        reward: np.ndarray,
+        her: Hindsight,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """HER "future": in place on ``states``/``next_states`` (copies), returns the rewards."""
+        chosen = np.flatnonzero(rng.random(len(idx)) < her.ratio)
+        if len(chosen) == 0:
+            return reward
+        i = idx[chosen]
+        last = self.episode_last[self.episode[i]]
+        future = i + (rng.random(len(i)) * (last - i + 1)).astype(np.int64)
+        goal = self.states[self.next_idx[future]][:, her.achieved]
+        states[np.ix_(chosen, her.desired)] = goal
+        next_states[np.ix_(chosen, her.desired)] = goal
+        reward = reward.copy()
+        reward[chosen] = her.reward(next_states[np.ix_(chosen, her.achieved)], goal)
+        return reward
+
+    def _features(self, frames: np.ndarray, crops: np.ndarray, states: np.ndarray, device) -> torch.Tensor:
         encoded = self.features[frames, crops].astype(np.float32)
-        return torch.as_tensor(np.concatenate([encoded, self.states[frames]], axis=1), device=device)
+        return torch.as_tensor(np.concatenate([encoded, states], axis=1), device=device)
 
     def _frames(self, frames: np.ndarray, device) -> torch.Tensor | None:
         return None if self.frames is None else torch.as_tensor(self.frames[frames], device=device)
@@ -205,3 +256,9 @@ class ReplayBuffer:
         for name in ("obs_idx", "next_idx", "actions", "rewards", "terminals", "is_demo"):
             getattr(self, name)[:n] = state[name]
         self.num_frames, self.size = f, n
+        # the episodes follow from the transitions (as add_transition derives them)
+        starts = np.ones(n, dtype=bool)
+        starts[1:] = (self.next_idx[: n - 1] != self.obs_idx[1:n]) | (self.terminals[: n - 1] != 0)
+        self.episode[:n] = np.cumsum(starts) - 1
+        self.episode_last[:] = 0
+        np.maximum.at(self.episode_last, self.episode[:n], np.arange(n))

@@ -17,7 +17,7 @@ from lerobot_o2o.policies.feature_policy import FeaturePolicy
 class Featurizer:
     def __init__(self, policy: FeaturePolicy, preprocessor, num_crops: int, seed: int):
         self.policy = policy
-        self.preprocessor = preprocessor  # LeRobot pipeline: batch dim, device, mean/std of the states
+        self.preprocessor = preprocessor  # LeRobot pipeline: batch dim, device (states stay raw)
         # Frozen encoder: K crops' features per frame. Fine-tuning: one stored encoder input per frame instead.
         self.stores_frames = policy.stores_encoder_input
         self.encodes_crops = policy.encoder is not None and not self.stores_frames
@@ -31,8 +31,8 @@ class Featurizer:
 
     @property
     def state_dim(self) -> int:
-        encoded = self.policy.encoder.feature_dim if self.policy.encoder is not None else 0
-        return self.policy.obs_dim - encoded
+        """Width of the stored raw states."""
+        return self.policy.state_input.raw_dim
 
     def frame_spec(self) -> tuple[tuple[int, ...] | None, type]:
         """Shape and dtype of the stored encoder input per frame (``(None, ...)``: none is stored)."""
@@ -51,15 +51,13 @@ class Featurizer:
 
     @torch.no_grad()
     def frames(self, batch: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Normalised batch (N frames) -> (features (N, K, feature_dim) of K random crops, states (N, S),
+        """Input batch (N frames) -> (features (N, K, feature_dim) of K random crops, raw states (N, S),
         stored encoder inputs (N, *frame_shape) or None)."""
         cfg = self.policy.config
-        states = torch.cat([batch[k] for k in cfg.state_keys], dim=-1) if cfg.state_keys else None
-        n = batch[(cfg.state_keys or cfg.camera_keys)[0]].shape[0]
-        states = states.cpu().numpy() if states is not None else np.zeros((n, 0), dtype=np.float32)
+        states = self.policy.raw_states(batch).cpu().numpy()  # raw: the policy normalises what it reads
         stored = self.policy.replay_frames(batch).cpu().numpy() if self.stores_frames else None
         if not self.encodes_crops:
-            return np.zeros((n, 1, 0), dtype=np.float16), states, stored
+            return np.zeros((len(states), 1, 0), dtype=np.float16), states, stored
         images = {k: batch[k] for k in cfg.camera_keys}
         crops = [
             self.policy.encoder(images, random_crop=True, generator=self.generator)

@@ -33,13 +33,15 @@ import numpy as np
 import torch
 from lerobot.configs import PreTrainedConfig
 
+from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
 from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
-from lerobot_o2o.rl.buffer import ReplayBuffer
+from lerobot_o2o.rl.buffer import Hindsight, ReplayBuffer
 from lerobot_o2o.rl.curves import plot_learning_curve
 from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
 from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
+from lerobot_o2o.utils.provenance import provenance
 
 log = logging.getLogger(__name__)
 LOGGED = ("critic_loss", "q_mean", "bc_mse")  # training metrics on the offline progress bar
@@ -140,11 +142,12 @@ def write_eval_log(out: Path, rows: list[dict[str, Any]]) -> None:
     with open(out / "eval.jsonl", "w") as f:
         f.writelines(json.dumps(r) + "\n" for r in rows)
     with open(out / "eval.csv", "w", newline="") as f:
-        # the union of the rows' keys: some metrics are policy- or phase-specific, and rows written
-        # before a resume by an older version may lack the training columns
-        writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        # the union of the rows' scalar keys (per-episode lists stay in eval.jsonl): some metrics are
+        # policy- or phase-specific, and rows written before a resume by an older version may lack some
+        scalar = [{k: v for k, v in r.items() if not isinstance(v, list | dict)} for r in rows]
+        writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in scalar for k in r)))
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows(scalar)
 
 
 class Trainer:
@@ -195,7 +198,12 @@ class Trainer:
         pcfg.input_features = {k: features[k] for k in keep}
         pcfg.output_features = {"action": features["action"]}
         cls = policy_class(pcfg)
-        self.policy = cls.from_pretrained(cfg.init_from, config=pcfg) if cfg.init_from else cls(pcfg)
+        stats = self.dataset.meta.stats
+        self.policy = (
+            cls.from_pretrained(cfg.init_from, config=pcfg)
+            if cfg.init_from
+            else cls(pcfg, dataset_stats=stats)
+        )
         self.policy.to(pcfg.device)
         self.preprocessor, self.postprocessor = make_pre_post_processors(pcfg, self.dataset.meta.stats)
         self.featurizer = Featurizer(self.policy, self.preprocessor, cfg.num_crops, cfg.seed)
@@ -214,7 +222,9 @@ class Trainer:
             frame_dtype,
         )
         self.env = self._make_env()
-        self.eval_env = self._make_env()
+        # one env per evaluation episode: they run side by side, the policy acting on all at once
+        self.eval_envs = [self._make_env() for _ in range(cfg.eval.episodes)]
+        self.hindsight = self._hindsight()
         self.env_steps = 0  # online env steps so far
         self.eval_rows: list[dict[str, Any]] = []
         # since the last eval row (not checkpointed: after a resume, since the resume)
@@ -235,6 +245,21 @@ class Trainer:
         pcfg = self.cfg.policy
         size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0] if pcfg.uses_pixels else None
         return make_policy_env(self.cfg.task, pcfg, size, pcfg.reads_environment_state)
+
+    def _hindsight(self) -> Hindsight | None:
+        """HER's relabelling spec from the policy's config (``her_ratio``), rewards from the env's own
+        ``compute_reward``."""
+        pcfg = self.policy.config
+        ratio = getattr(pcfg, "her_ratio", 0.0)
+        if not ratio:
+            return None
+        state_input = self.policy.state_input
+        if pcfg.achieved_goal == "block":
+            achieved = state_input.columns("observation.environment_state", BLOCK_COLUMNS)
+        else:
+            achieved = state_input.columns("observation.state", GRIPPER_COLUMNS)
+        desired = state_input.columns("observation.environment_state", GOAL_COLUMNS)
+        return Hindsight(ratio, achieved, desired, self.env.unwrapped.compute_reward)
 
     def load_demos(self) -> None:
         """Every dataset episode becomes frames and transitions t -> t+1 (the last frame has no successor)."""
@@ -260,13 +285,22 @@ class Trainer:
                     frame_ids[j], actions[rows[j]], rewards[rows[j]], frame_ids[j + 1], False, demo=True
                 )
         log.info("demo buffer: %d transitions from %d episodes", self.buffer.size, len(np.unique(episodes)))
+        if self.cfg.init_from is None:  # (a pretrained policy keeps the statistics it was trained with)
+            raw = torch.as_tensor(self.buffer.states[: self.buffer.num_frames])
+            self.policy.state_input.fit(raw)  # exact statistics of the demo frames, relative positions too
 
     # -- learning --------------------------------------------------------------------------------------
     def update(self, t: int) -> dict[str, float]:
         """One gradient update at schedule time ``t``."""
         pcfg = self.policy.config
         b = self.buffer.sample(
-            self.cfg.batch_size, self.rng, pcfg.device, self.cfg.demo_ratio, pcfg.n_step, pcfg.discount
+            self.cfg.batch_size,
+            self.rng,
+            pcfg.device,
+            self.cfg.demo_ratio,
+            pcfg.n_step,
+            pcfg.discount,
+            self.hindsight,
         )
         warmup_end = pcfg.offline_steps + self.cfg.critic_warmup_steps
         loss, info = self.policy.rl_loss(b, t, update_actor=not (pcfg.offline_steps < t <= warmup_end))
@@ -357,15 +391,15 @@ class Trainer:
         frames: list | None = [] if cfg.eval.video else None
 
         def act(obs):
-            return self.featurizer.act(self.featurizer.lerobot_batch(obs))[0]
+            return self.featurizer.act(self.featurizer.lerobot_batch(obs))
 
-        result = evaluate(self.eval_env, act, cfg.eval.episodes, cfg.eval.seed, frames)
+        result = evaluate(self.eval_envs, act, cfg.eval.episodes, cfg.eval.seed, frames)
         t = self.schedule_t
         row = {
             "env_step": self.env_steps,
             "update": self.t,
             **self.policy.schedule_values(t),
-            **asdict(result),
+            **result.row(),
             **self.train_stats.row(),
         }
         self.eval_rows.append(row)
@@ -494,8 +528,8 @@ class Trainer:
         return plot_learning_curve(self.eval_rows, self.out / "learning_curve.png", title, trans)
 
     def close(self) -> None:
-        self.env.close()
-        self.eval_env.close()
+        for env in (self.env, *self.eval_envs):
+            env.close()
 
 
 def _current_defaults(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
@@ -539,6 +573,13 @@ def _checkpoint_dir(path: Path) -> Path:
     raise FileNotFoundError(f"--branch_from {path}: no trainer_state.pt there or in its checkpoint/ folder")
 
 
+def _record_provenance(path: Path, env_step: int) -> None:
+    """Append what runs now (package version, git commit, libraries) to the run's ``provenance.json``: one
+    entry per process, so a resumed run says which code ran from which env step."""
+    entries = json.loads(path.read_text()) if path.is_file() else []
+    write_json(path, [*entries, {"from_env_step": env_step, **provenance()}])
+
+
 def train(cfg: TrainConfig) -> Path:
     out = Path(cfg.output_dir)
     cfg.resume = cfg.resume or cfg.extend
@@ -567,6 +608,7 @@ def train(cfg: TrainConfig) -> Path:
         trainer.load_demos()
     # after the checks above: a refused resume or branch leaves the run's config as it was
     write_json(out / "train_config.json", resolved_config(cfg))
+    _record_provenance(out / "provenance.json", trainer.env_steps)
     start, started_at = time.perf_counter(), trainer.env_steps  # > 0 when resumed or extended
     trainer.run_offline()
     if trainer.env_steps == 0 and not any(r["env_step"] == 0 for r in trainer.eval_rows):

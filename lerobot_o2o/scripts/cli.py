@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import logging
+import re
 import sys
 from collections.abc import Callable, Sequence
 
-import draccus
+from draccus.argparsing import ArgumentParser
+from draccus.help_formatter import SimpleHelpFormatter
 from draccus.utils import ParsingError
 
 # Errors that mean "bad input": shown as one line naming the problem and the fix, exit status 2.
@@ -19,7 +21,7 @@ def run_cli[T](
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("httpx").setLevel(logging.WARNING)  # else one INFO line per Hub HTTP request
     try:
-        cfg = draccus.parse(config_class, args=args)
+        cfg = ArgumentParser(config_class, formatter_class=_HelpFormatter, prog=prog).parse_args(args)
         return run(cfg)
     except ParsingError as e:
         # draccus wraps errors raised in a config's __post_init__: show the validation message itself.
@@ -35,3 +37,11 @@ def _fail(prog: str, error: BaseException) -> None:
     message = error.args[0] if isinstance(error, KeyError) and error.args else str(error)
     print(f"{prog}: error: {message}", file=sys.stderr)
     sys.exit(2)
+
+
+class _HelpFormatter(SimpleHelpFormatter):
+    """draccus' help formatter, with a literal % in a config field's comment ("90% success") kept as text:
+    argparse %-formats every help string, and a bare % broke ``--help``."""
+
+    def _get_help_string(self, action):
+        return re.sub(r"%(?!\(default\))", "%%", super()._get_help_string(action) or "")

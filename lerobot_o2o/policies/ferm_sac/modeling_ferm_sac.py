@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.func import functional_call
 
-from lerobot_o2o.policies.feature_policy import FeaturePolicy, TwinCritic, mlp
+from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, mlp
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
 
 if TYPE_CHECKING:
@@ -59,12 +59,12 @@ class FermSACPolicy(FeaturePolicy):
     name = "ferm_sac"
 
     def __init__(self, config: FermSACConfig, dataset_stats: Any = None, **kwargs: Any):
-        super().__init__(config)
+        super().__init__(config, dataset_stats)
         cfg = config
         self.actor = SquashedGaussianActor(
             self.obs_dim, self.action_dim, cfg.hidden_dims, cfg.log_std_min, cfg.log_std_max
         )
-        self.critic = TwinCritic(self.obs_dim, self.action_dim, cfg.hidden_dims)
+        self.critic = CriticEnsemble(self.obs_dim, self.action_dim, cfg.hidden_dims)  # twin critics
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.init_temperature)))
         self.target_entropy = -float(self.action_dim) if cfg.target_entropy is None else cfg.target_entropy
@@ -123,17 +123,17 @@ class FermSACPolicy(FeaturePolicy):
         alpha = self.alpha.detach()
         with torch.no_grad():
             next_action, next_log_prob, _ = self.actor(next_obs)
-            target_v = torch.min(*self.critic_target(next_obs, next_action)) - alpha * next_log_prob
+            target_v = self.critic_target(next_obs, next_action).min(0).values - alpha * next_log_prob
             y = self.td_target(reward, terminal, target_v, discount)
-        critic_loss, q1 = self.critic_loss(obs, action, y, valid)
+        critic_loss, q = self.critic_loss(obs, action, y, valid)
         loss = critic_loss
-        info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "alpha": alpha.item()}
+        info = {"critic_loss": critic_loss.item(), "q_mean": q[0].mean().item(), "alpha": alpha.item()}
 
         if update_actor and int(self.num_updates) % cfg.actor_update_freq == 0:
             obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (CURL's detach_encoder)
             pi, log_prob, _ = self.actor(obs)
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}  # the actor must not move Q
-            q_pi = torch.min(*functional_call(self.critic, frozen, (obs, pi)))
+            q_pi = functional_call(self.critic, frozen, (obs, pi)).min(0).values
             actor_loss = (alpha * log_prob - q_pi).mean()
             temperature_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             loss = loss + actor_loss + temperature_loss

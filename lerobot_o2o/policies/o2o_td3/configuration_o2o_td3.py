@@ -26,6 +26,10 @@ class O2OTD3Config(FeaturePolicyConfig):
     # Deviation (RLPD, Ball et al. 2023): LayerNorm after each hidden layer of the critics bounds how far
     # Q extrapolates to actions the data never shows, which is what the actor follows once BC fades.
     critic_layer_norm: bool = False
+    # Deviation (RLPD/REDQ): critics in the ensemble, one batched module. 2 = TD3's twin critics (the
+    # target is their min, the actor follows Q1); more: the target is the min of a random pair, the actor
+    # follows the ensemble's mean, which averages out single critics' extrapolation errors.
+    num_critics: int = 2
 
     # -- TD3 ---------------------------------------------------------------------------------------
     discount: float = 0.99  # gamma
@@ -44,6 +48,26 @@ class O2OTD3Config(FeaturePolicyConfig):
     random_action_prob: float = 0.3
     lr: float = 3e-4  # Adam, actor and critics
     grad_clip_norm: float = 10.0  # global gradient-norm clip (LeRobot's Adam preset default)
+
+    # -- learning from the demos (anchors of demo-driven RL) -------------------------------------------
+    # Deviation (HER, Andrychowicz et al. 2017; "future" strategy): this fraction of every batch, demo and
+    # online transitions alike, has its goal replaced by the achieved goal of a later step of the same
+    # episode and its reward recomputed with the env's compute_reward. Sparse rewards then carry signal
+    # from the first episode. Needs the goal as a vector input (the state mode). 0 = the paper.
+    her_ratio: float = 0.0
+    # Deviation (Q-filter, Nair et al. 2018): online, the BC term counts only where the critics value the
+    # BC target's action above the actor's own, so the demos cannot hold the actor back where it has
+    # learned better. (Offline the critics have seen the demos' actions alone and cannot judge.) False =
+    # the paper's BC term everywhere.
+    bc_q_filter: bool = False
+    # Deviation (Nair et al. 2018 keep BC throughout): bc_weight(t) never falls below this, so online the
+    # schedule hands over from 1 to this floor instead of 0 (exploration_scale still rises 0 -> 1). With
+    # bc_q_filter the remaining BC term acts only where the demos are still better. 0 = the paper.
+    bc_weight_floor: float = 0.0
+    # Deviation (IBRL, Hu et al. 2023): keep the end-of-offline actor (frozen) beside the learning actor;
+    # online, act and bootstrap TD targets with whichever of the two actions the critics value more. The
+    # offline skill then acts wherever it is better until the RL actor surpasses it. False = the paper.
+    best_of_actors: bool = False
 
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
     # TD3+BC: lambda = alpha / mean|Q|. Deviation: 1.5, not TD3+BC's 2.5. On Reach (state, with the anchor and
@@ -114,6 +138,14 @@ class O2OTD3Config(FeaturePolicyConfig):
             )
         if self.policy_delay < 1:
             raise ValueError(f"policy_delay={self.policy_delay}: use 1 or more")
+        if self.num_critics < 2:
+            raise ValueError(f"num_critics={self.num_critics}: use 2 (TD3's twin critics) or more")
+        if not 0.0 <= self.bc_weight_floor <= 1.0:
+            raise ValueError(f"bc_weight_floor={self.bc_weight_floor}: use a weight in [0, 1]")
+        if not 0.0 <= self.her_ratio <= 1.0:
+            raise ValueError(f"her_ratio={self.her_ratio}: use a fraction in [0, 1]")
+        if self.her_ratio and self.n_step > 1:
+            raise ValueError("her_ratio with n_step > 1 is not supported: relabel 1-step transitions")
         O2OSchedule(self.offline_steps, self.transition_steps)  # validates the step counts
 
     @property

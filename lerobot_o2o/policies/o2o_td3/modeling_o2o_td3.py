@@ -6,6 +6,11 @@ The algorithm is TD3+BC (Fujimoto & Gu) with the paper's one change, the schedul
     actor:   - lambda * Q1(s, pi(s)) + bc_weight(t) * (pi(s) - a)^2,  lambda = alpha / mean|Q|
     collect: a = pi(s) + exploration_scale(t) * N(0, exploration_noise)              (in the trainer)
 
+The anchors' techniques are config fields, each off by default (the paper): a critic ensemble with
+LayerNorm (``num_critics``, ``critic_layer_norm``; RLPD), the Q-filtered BC term (``bc_q_filter``; Nair et
+al.), acting and bootstrapping with the better of the RL and the end-of-offline actor (``best_of_actors``;
+IBRL) and hindsight goals (``her_ratio``, applied by the replay buffer; HER).
+
 ``bc_weight`` is 1 offline (TD3+BC), falls linearly to 0 over the transition, then 0 (TD3). Every update —
 ``lerobot-train``'s offline steps and ``lerobot-o2o-train``'s offline and online steps — goes through
 :meth:`O2OTD3Policy.td3_loss` on observation *features* (the CURL encoder's output — frozen, the paper's
@@ -23,7 +28,7 @@ import torch
 from torch import Tensor, nn
 from torch.func import functional_call
 
-from lerobot_o2o.policies.feature_policy import FeaturePolicy, TwinCritic, mlp
+from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, mlp
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 
 if TYPE_CHECKING:
@@ -35,15 +40,22 @@ class O2OTD3Policy(FeaturePolicy):
     name = "o2o_td3"
 
     def __init__(self, config: O2OTD3Config, dataset_stats: Any = None, **kwargs: Any):
-        super().__init__(config)
+        super().__init__(config, dataset_stats)
+        if config.her_ratio and "observation.environment_state" not in config.actor_state_keys:
+            raise ValueError(
+                "her_ratio relabels the goal, which must be a vector input of the actor "
+                "(observation.environment_state, the state mode): set her_ratio=0 for pixel policies"
+            )
         self.actor = nn.Sequential(mlp(self.actor_obs_dim, self.action_dim, config.hidden_dims), nn.Tanh())
-        self.critic = TwinCritic(self.obs_dim, self.action_dim, config.hidden_dims, config.critic_layer_norm)
+        self.critic = CriticEnsemble(
+            self.obs_dim, self.action_dim, config.hidden_dims, config.num_critics, config.critic_layer_norm
+        )
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        # The end-of-offline actor, frozen: the BC target at online states (anchor_offline_actor). Part of
-        # the state dict, so a resumed run keeps the anchor it started the online phase with.
+        # The end-of-offline actor, frozen: the BC target at online states (anchor_offline_actor) and the
+        # second actor of best_of_actors. Part of the state dict, so a resumed run keeps it.
         self.actor_offline = None
-        if config.anchor_offline_actor:
+        if config.anchor_offline_actor or config.best_of_actors:
             self.actor_offline = copy.deepcopy(self.actor).requires_grad_(False)
             self.register_buffer("anchor_set", torch.zeros((), dtype=torch.bool))
         # ... and, with anchor_frozen_encoder, the end-of-offline encoder it reads (set with the anchor).
@@ -72,21 +84,72 @@ class O2OTD3Policy(FeaturePolicy):
     @torch.no_grad()
     def act(self, features: Tensor) -> Tensor:
         """Deterministic action from features (evaluation, lerobot-eval)."""
-        return self.actor(self.actor_input(features))
+        action = self.actor(self.actor_input(features))
+        return self.better_of(features, action) if self.uses_best_of_actors else action
+
+    @property
+    def uses_best_of_actors(self) -> bool:
+        """best_of_actors once the end-of-offline actor is frozen (until then both actors are one)."""
+        return self.config.best_of_actors and bool(self.anchor_set)
+
+    def better_of(self, features: Tensor, action: Tensor, offline: Tensor | None = None) -> Tensor:
+        """IBRL's choice: per sample, ``action`` or the end-of-offline actor's (``offline``, or its
+        deterministic action), whichever the critics value more. The critics need their full inputs, so
+        acting with a privileged critic is refused."""
+        if features.shape[-1] != self.obs_dim:
+            raise ValueError(
+                "best_of_actors needs the critics' inputs when acting: not with privileged_critic"
+            )
+        if offline is None:
+            offline = self.actor_offline(self.actor_input(features))
+        q = self.actor_value(self.critic(features.expand(2, *features.shape), torch.stack([action, offline])))
+        return torch.where((q[1] > q[0]).unsqueeze(-1), offline, action)
+
+    def actor_value(self, q: Tensor) -> Tensor:
+        """What the actor maximises from ``(num_critics, ...)`` values: Q1 for TD3's twin critics, the
+        ensemble's mean for more (RLPD)."""
+        return q[0] if self.config.num_critics == 2 else q.mean(0)
+
+    def target_value(self, q: Tensor) -> Tensor:
+        """The TD target's value from ``(num_critics, ...)`` target values: the min of both critics (TD3),
+        or of a random pair of the ensemble (RLPD)."""
+        if self.config.num_critics > 2:
+            q = q[torch.randperm(self.config.num_critics, device=q.device)[:2]]
+        return q.min(0).values
+
+    def smoothed(self, action: Tensor) -> Tensor:
+        """TD3's target-policy smoothing: clipped Gaussian noise, then the action box."""
+        noise = (torch.randn_like(action) * self.config.policy_noise).clamp(
+            -self.config.noise_clip, self.config.noise_clip
+        )
+        return (action + noise).clamp(-1.0, 1.0)
 
     @torch.no_grad()
     def explore(self, features: Tensor, t: int, rng: np.random.Generator) -> np.ndarray:
         """The behaviour policy online: pi(s) + exploration_scale(t) * N(0, exploration_noise), clipped (or,
-        with probability exploration_scale(t) * random_action_prob, a uniform random action)."""
-        action = self.act(features).cpu().numpy()
-        noise = rng.normal(0.0, self.config.exploration_noise, size=action.shape)
+        with probability exploration_scale(t) * random_action_prob, a uniform random action). With
+        best_of_actors this proposal competes with the end-of-offline actor's (noised the same way), and
+        the critics pick (IBRL)."""
+        if self.config.best_of_actors:
+            self.freeze_anchor()  # online from the first step: the offline actor is the end-of-offline one
         scale = self.schedule.exploration_scale(t)  # <- the O2O change, second place: g(t)
-        action = np.clip(action + scale * noise, -1.0, 1.0)
+        action = self.noised(self.actor(self.actor_input(features)).cpu().numpy(), scale, rng)
         # Drawn only when enabled, so runs with the paper's exploration keep their RNG stream.
         if self.config.random_action_prob:
             uniform = rng.random(len(action)) < scale * self.config.random_action_prob
             action[uniform] = rng.uniform(-1.0, 1.0, size=(int(uniform.sum()), action.shape[-1]))
+        if self.uses_best_of_actors:
+            offline = self.noised(self.actor_offline(self.actor_input(features)).cpu().numpy(), scale, rng)
+            proposals = torch.as_tensor(
+                np.stack([action, offline]), dtype=features.dtype, device=features.device
+            )
+            action = self.better_of(features, proposals[0], proposals[1]).cpu().numpy()
         return action.astype(np.float32)
+
+    def noised(self, action: np.ndarray, scale: float, rng: np.random.Generator) -> np.ndarray:
+        """``action + scale * N(0, exploration_noise)``, clipped to the action box."""
+        noise = rng.normal(0.0, self.config.exploration_noise, size=action.shape)
+        return np.clip(action + scale * noise, -1.0, 1.0)
 
     # -- learning ----------------------------------------------------------------------------------
     def make_optimizer(self) -> torch.optim.Optimizer:
@@ -114,7 +177,7 @@ class O2OTD3Policy(FeaturePolicy):
             return None
         self.freeze_anchor()
         features = self.encoder_offline.encode_maps(b.obs_frames, self.config.frozen_conv_layers)
-        return self.actor_offline(self.actor_input(torch.cat([features, b.obs], dim=-1)))
+        return self.actor_offline(self.actor_input(torch.cat([features, self.state_input(b.obs)], dim=-1)))
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
@@ -147,8 +210,10 @@ class O2OTD3Policy(FeaturePolicy):
         }
 
     def bc_weight(self, t: int) -> float:
-        """f(t), or 0 throughout for the TD3 -> TD3 baseline."""
-        return 0.0 if self.config.offline_objective == "td3" else self.schedule.bc_weight(t)
+        """f(t) (no lower than ``bc_weight_floor``), or 0 throughout for the TD3 -> TD3 baseline."""
+        if self.config.offline_objective == "td3":
+            return 0.0
+        return max(self.schedule.bc_weight(t), self.config.bc_weight_floor)
 
     def td3_loss(
         self,
@@ -183,13 +248,19 @@ class O2OTD3Policy(FeaturePolicy):
             self._copy_actor_target = True  # ... the actor's target follows the cloned actor exactly
             return bc, {"bc_mse": bc.item(), "bc_weight": 1.0}
         with torch.no_grad():
-            noise = (torch.randn_like(action) * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
-            next_action = (self.actor_target(self.actor_input(next_obs)) + noise).clamp(-1.0, 1.0)
-            y = self.td_target(
-                reward, terminal, torch.min(*self.critic_target(next_obs, next_action)), discount
-            )
-        critic_loss, q1 = self.critic_loss(obs, action, y, valid)
-        info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item(), "bc_weight": bc_weight}
+            next_action = self.smoothed(self.actor_target(self.actor_input(next_obs)))
+            if self.uses_best_of_actors and not offline:
+                # IBRL bootstraps with the better of the two actors' (smoothed) actions
+                offline_action = self.smoothed(self.actor_offline(self.actor_input(next_obs)))
+                both = self.critic_target(
+                    next_obs.expand(2, *next_obs.shape), torch.stack([next_action, offline_action])
+                )
+                next_value = self.target_value(both).max(0).values
+            else:
+                next_value = self.target_value(self.critic_target(next_obs, next_action))
+            y = self.td_target(reward, terminal, next_value, discount)
+        critic_loss, q = self.critic_loss(obs, action, y, valid)
+        info = {"critic_loss": critic_loss.item(), "q_mean": q[0].mean().item(), "bc_weight": bc_weight}
         if cfg.conservative_weight:
             gap = self.conservative_gap(obs, action, valid)
             critic_loss = critic_loss + cfg.conservative_weight * gap
@@ -202,26 +273,34 @@ class O2OTD3Policy(FeaturePolicy):
             pi = self.actor(self.actor_input(obs))
             # Q through detached critic weights: the actor loss must not move the critics.
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
-            q_pi = functional_call(self.critic, frozen, (obs, pi))[0]
+            q_pi = self.actor_value(functional_call(self.critic, frozen, (obs, pi)))
             lam = cfg.alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
-            sq = ((pi - action) ** 2).mean(dim=-1)
-            if self.actor_offline is not None and not offline and is_demo is not None:
+            # the BC target per sample and which samples the BC term averages over
+            target, counted = action, torch.ones_like(q_pi, dtype=torch.bool)
+            if cfg.anchor_offline_actor and not offline and is_demo is not None:
                 self.freeze_anchor()  # the first online update: freeze the end-of-offline actor
                 with torch.no_grad():
                     anchor = (
                         self.actor_offline(self.actor_input(obs)) if anchor_action is None else anchor_action
                     )
-                sq = torch.where(is_demo, sq, ((pi - anchor) ** 2).mean(dim=-1))
-                bc = sq.mean()
+                target = torch.where(is_demo.unsqueeze(-1), action, anchor)
             elif cfg.bc_on_demos_only and is_demo is not None:
-                bc = (sq * is_demo.float()).sum() / is_demo.float().sum().clamp(min=1.0)
-            else:
-                bc = sq.mean()
+                counted = is_demo
+            denominator = counted.float().sum().clamp(min=1.0)  # the filter below drops terms, not weight
+            if cfg.bc_q_filter and not offline:  # Nair et al.: clone only where the critics prefer it
+                with torch.no_grad():
+                    # Q(s, a_data) is the critic loss's own forward pass when the BC target is the data's
+                    q_target = q.detach() if target is action else self.critic(obs, target)
+                    counted = counted & (self.actor_value(q_target) > q_pi)
+            sq = ((pi - target) ** 2).mean(dim=-1)
+            bc = (sq * counted.float()).sum() / denominator
             actor_loss = -lam * q_pi.mean() + bc_weight * bc  # <- the O2O change: bc_weight(t)
             if cfg.action_l2:
                 actor_loss = actor_loss + cfg.action_l2 * (pi**2).mean()
             loss = loss + actor_loss
             info |= {"actor_loss": actor_loss.item(), "bc_mse": bc.item(), "lambda": lam}
+            if cfg.bc_q_filter:  # the share of the BC term's samples the filter kept
+                info["bc_kept"] = counted.float().sum().item() / denominator.item()
         return loss, info
 
     def conservative_gap(self, obs: Tensor, action: Tensor, valid: Tensor | None) -> Tensor:
@@ -235,11 +314,9 @@ class O2OTD3Policy(FeaturePolicy):
                 ],
                 dim=1,
             )
-        q1, q2 = self.critic(
-            obs[:, None].expand(b, n + 1, d).reshape(-1, d), candidates.reshape(b * (n + 1), -1)
-        )
-        q1_data, q2_data = self.critic(obs, action)
-        gap = (q1.view(b, -1).logsumexp(1) - q1_data) + (q2.view(b, -1).logsumexp(1) - q2_data)
+        q = self.critic(obs[:, None].expand(b, n + 1, d).reshape(-1, d), candidates.reshape(b * (n + 1), -1))
+        q_data = self.critic(obs, action)
+        gap = (q.view(len(q), b, -1).logsumexp(-1) - q_data).sum(0)
         valid = torch.ones_like(gap) if valid is None else valid.float()
         return (gap * valid).sum() / valid.sum().clamp(min=1.0)
 
