@@ -33,5 +33,5 @@ benchmark:  ## env throughput, render cost, expert success, recording time (minu
 	$(PY) benchmarks/record_time.py
 	$(PY) benchmarks/throughput.py
 
-table:  ## aggregate every benchmark cell in benchmarks/results/ into table.md + figures, embedded in the README (cells: benchmarks/run_cell.py)
-	$(PY) benchmarks/aggregate.py --readme README.md
+table:  ## aggregate every benchmark cell in benchmarks/results/ into table.md + figures, embedded in docs/benchmarks.md (cells: benchmarks/run_cell.py)
+	$(PY) benchmarks/aggregate.py --page docs/benchmarks.md

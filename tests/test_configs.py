@@ -15,7 +15,7 @@ def config_classes():
     from lerobot_o2o.scripts.pretrain import PretrainConfig
     from lerobot_o2o.scripts.record import RecordConfig
 
-    return {"record": RecordConfig, "o2o": TrainConfig, "pretrain": PretrainConfig}
+    return {"record": RecordConfig, "o2o": TrainConfig, "base": TrainConfig, "pretrain": PretrainConfig}
 
 
 # configs/methods/ are overrides, not CLI configs: tests/test_benchmark.py composes and parses each of them.
@@ -30,3 +30,21 @@ def test_shipped_config_parses(path):
     task = getattr(cfg, "task", None)
     if task is not None:
         assert task in path.stem  # configs/<kind>/<task>[_variant].json
+
+
+RECIPE = "o2o_demo_rl"  # the method the shipped state-mode training configs are
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "pick_and_place"])
+def test_the_training_configs_are_the_benchmark_cells(task):
+    # what a user trains with (configs/o2o/) is exactly what the benchmark cells ran: the shipped recipe on
+    # true state, the paper's method on pixels (configs/base/ + the method's overrides)
+    import json
+
+    from lerobot_o2o.bench.cells import compose
+
+    for name, method, obs in ((f"{task}_state", RECIPE, "state"), (task, "o2o", "pixels")):
+        shipped = json.loads((CONFIGS / "o2o" / f"{name}.json").read_text())
+        cell = compose(task, method, obs)
+        differs = {k for k in set(shipped) | set(cell) if shipped.get(k) != cell.get(k)}
+        assert differs <= {"output_dir", "online_steps"}, (name, differs)

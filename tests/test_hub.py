@@ -227,3 +227,70 @@ def test_recorded_dataset_round_trips_with_its_card_and_episode_metadata(local_h
     assert list(pulled.meta.episodes["success"]) == [True] and list(pulled.meta.episodes["seed"]) == [3]
     assert pulled.meta.camera_keys == recorded.meta.camera_keys
     assert torch.equal(pulled[10]["observation.images.wrist"], recorded[10]["observation.images.wrist"])
+
+
+def _saved_policy(folder: Path) -> Path:
+    """A small state-mode O2O-TD3 policy saved as lerobot-o2o-train saves one (weights and processors)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from policy_helpers import state_config
+
+    from lerobot_o2o.policies import make_pre_post_processors
+    from lerobot_o2o.policies.o2o_td3 import O2OTD3Config
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    torch.manual_seed(0)
+    policy = O2OTD3Policy(state_config(O2OTD3Config, hidden_dims=[16, 16]))
+    pre, post = make_pre_post_processors(policy.config)
+    for saved in (policy, pre, post):
+        saved.save_pretrained(folder)
+    return folder
+
+
+def test_policy_push_then_pull_is_byte_identical_and_loads(local_hub, tmp_path, capsys):
+    from lerobot_o2o.data.hub import pull_policy, push_policy
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    folder = _saved_policy(tmp_path / "policy")
+    commit = push_policy(folder, "o2o-tests/reach_state")
+    pulled = pull_policy("o2o-tests/reach_state", root=tmp_path / "pulled")
+    _assert_same_files(folder, pulled)
+    assert HfApi().repo_info("o2o-tests/reach_state").sha == commit
+    batch = {"observation.state": torch.randn(3, 10), "observation.environment_state": torch.randn(3, 6)}
+    original, loaded = O2OTD3Policy.from_pretrained(folder), O2OTD3Policy.from_pretrained(pulled)
+    torch.testing.assert_close(loaded.select_action(batch), original.select_action(batch))
+    # the CLI: push to a branch, pull it back
+    hub_cli.main(
+        [
+            "--kind=policy",
+            "--action=push",
+            "--repo_id=o2o-tests/cli_policy",
+            f"--root={folder}",
+            "--branch=r1",
+        ]
+    )
+    hub_cli.main(
+        [
+            "--kind=policy",
+            "--action=pull",
+            "--repo_id=o2o-tests/cli_policy",
+            "--revision=r1",
+            f"--root={tmp_path / 'cli'}",
+        ]
+    )
+    assert "pulled o2o-tests/cli_policy@r1" in capsys.readouterr().out
+    _assert_same_files(folder, tmp_path / "cli")
+
+
+def test_policy_push_and_pull_mistakes_say_so_in_one_line(local_hub, tmp_path):
+    from lerobot_o2o.data.hub import pull_policy, push_policy
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match=r"not a saved LeRobot policy .*missing config.json"):
+        push_policy(tmp_path / "empty", "o2o-tests/nothing")
+    with pytest.raises(ValueError, match="Model repo 'o2o-tests/absent' not found"):
+        pull_policy("o2o-tests/absent")
+    push_policy(_saved_policy(tmp_path / "policy"), "o2o-tests/present")
+    with pytest.raises(ValueError, match="Revision 'nope' not found in model repo"):
+        pull_policy("o2o-tests/present", revision="nope")

@@ -198,7 +198,9 @@ def test_lerobot_eval_evaluates_the_trained_policy(smoke_run, tmp_path):
     run_lerobot_eval(smoke_run / "policy", tmp_path / "eval", 2, "--env.obs_type=state")
 
 
-def test_killed_run_resumes_and_the_schedule_continues(tmp_path, monkeypatch):
+def test_killed_run_resumes_and_the_schedule_continues(smoke_run, tmp_path, monkeypatch):
+    # killed inside the transition, after a checkpoint taken mid-episode (env step 30 of a 50-step
+    # episode), and resumed: every evaluation equals the uninterrupted run's (smoke_run, the same config)
     from lerobot_o2o.rl import trainer as trainer_module
 
     cfg = small_config(tmp_path / "run")
@@ -220,6 +222,8 @@ def test_killed_run_resumes_and_the_schedule_continues(tmp_path, monkeypatch):
     assert [r["env_step"] for r in rows] == [0, 30, 60]
     assert rows[-1]["update"] == 80  # resumed at update 50 (env step 30), not from scratch
     assert int(O2OTD3Policy.from_pretrained(out / "policy").num_updates) == 80
+    uninterrupted = [json.loads(line) for line in (smoke_run / "eval.jsonl").read_text().splitlines()]
+    assert rows[1]["phase"] == "transition" and rows == uninterrupted
 
 
 def test_run_killed_in_the_offline_phase_resumes_from_its_offline_checkpoint(tmp_path, monkeypatch):

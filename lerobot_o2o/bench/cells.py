@@ -1,8 +1,9 @@
 """One benchmark cell = one ``lerobot-o2o-train`` run of a method on a task with a seed.
 
-A method is ``configs/methods/<method>.json``: overrides applied to the task's training config
-(``configs/o2o/<task>.json`` for pixels, ``<task>_state.json`` for state observations), on top of those of
-the method it names as its ``"base"`` if any. The run lives in
+A method is ``configs/methods/<method>.json``: overrides applied to the task's base config
+(``configs/base/<task>.json`` for pixels, ``<task>_state.json`` for state observations: the task, its
+dataset and budget, and the paper's O2O-TD3 settings), on top of those of the method it names as its
+``"base"`` if any. The run lives in
 ``outputs/benchmark/<task>/<cell>/seed<k>/`` (checkpoints: a killed cell resumes when run again); when it
 ends, its light results (eval log, resolved config, summary, curve) are copied to
 ``benchmarks/results/<task>/<cell>/seed<k>/``, where ``<cell>`` is the method, with ``_state`` appended for
@@ -24,7 +25,7 @@ log = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parents[2]
 METHODS_DIR = ROOT / "configs" / "methods"
-TASK_CONFIGS = ROOT / "configs" / "o2o"
+TASK_CONFIGS = ROOT / "configs" / "base"
 RESULT_FILES = (
     "eval.csv",
     "eval.jsonl",

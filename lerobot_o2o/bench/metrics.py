@@ -1,4 +1,4 @@
-"""The benchmark's metrics, defined once (README, "Benchmark metrics").
+"""The benchmark's metrics, defined once (docs/benchmarks.md, "Benchmark metrics").
 
 Every count is of **online env steps** (the ``env_step`` column of ``eval.jsonl``; the evaluation at step 0
 is the end of the offline phase, whose gradient updates are reported separately). Success is the fraction

@@ -147,7 +147,7 @@ def table_markdown(cells: list[Cell]) -> str:
     head = "| method | obs | " + " | ".join(TASK_TITLES[t] for t in tasks) + " |"
     lines = [
         "Steps to 90% success / steps to convergence / final success % — online env steps, median "
-        '[min–max] over seeds; (n seeds, budget reached). Metrics: README, "Benchmark metrics".',
+        '[min–max] over seeds; (n seeds, budget reached). Metrics: "Metrics" above.',
         "",
         head,
         "|" + "---|" * (len(tasks) + 2),

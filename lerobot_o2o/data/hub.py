@@ -1,4 +1,8 @@
-"""Push LeRobot datasets to the Hugging Face Hub and pull them back, through LeRobot's own API.
+"""Push LeRobot datasets and trained policies to the Hugging Face Hub and pull them back.
+
+Datasets go through LeRobot's own API (``LeRobotDataset.push_to_hub``); a policy is a folder in LeRobot's
+format (``config.json``, ``model.safetensors``, the processors, a ``README.md`` model card), uploaded to a
+model repo as it is, so ``lerobot-eval --policy.path=<repo id>`` and ``from_pretrained`` load it from the Hub.
 
 Both helpers talk to whatever endpoint `huggingface_hub` is configured with (`HF_ENDPOINT`, the token from
 `HF_TOKEN` or `hf auth login`). They check their input first and turn the usual mistakes into one-line
@@ -165,3 +169,61 @@ def _check_revision(api: HfApi, repo_id: str, revision: str | None, refs: GitRef
             f"'v{packaging.version.parse(revision)}': pull a branch or tag whose name is not version-like "
             "(e.g. 'release-1'), or the full commit id"
         )
+
+
+def push_policy(
+    folder: str | Path, repo_id: str, *, branch: str | None = None, private: bool | None = None
+) -> str:
+    """Upload the LeRobot policy folder ``folder`` (e.g. ``models/reach_state``) to the model repo
+    ``repo_id``; returns the pushed commit id. ``branch`` pushes to that branch (created if new)."""
+    _check_repo_id(repo_id)
+    folder = Path(folder).expanduser()
+    missing = [name for name in POLICY_FILES if not (folder / name).is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"{str(folder)!r} is not a saved LeRobot policy (missing {', '.join(missing)}): pass the folder "
+            "lerobot-o2o-train wrote (RUN/policy) or one of models/"
+        )
+    from huggingface_hub import HfApi
+
+    api = HfApi()
+    api.create_repo(repo_id, private=private, exist_ok=True)
+    if branch is not None:
+        api.create_branch(repo_id, branch=branch, exist_ok=True)
+    commit = api.upload_folder(
+        repo_id=repo_id, folder_path=folder, revision=branch, commit_message=f"policy from {folder.name}"
+    ).oid
+    logger.info("Pushed %s to %s (%s, commit %s)", folder, repo_id, branch or "main", commit)
+    return commit
+
+
+def pull_policy(repo_id: str, *, revision: str | None = None, root: str | Path | None = None) -> Path:
+    """Download the policy in model repo ``repo_id`` at ``revision`` (default ``main``) into ``root`` (default:
+    the Hub cache); returns the folder, which ``from_pretrained`` and ``lerobot-eval --policy.path`` load."""
+    _check_repo_id(repo_id)
+    from huggingface_hub import HfApi, snapshot_download
+    from huggingface_hub.errors import RepositoryNotFoundError, RevisionNotFoundError
+
+    api = HfApi()
+    try:
+        api.repo_info(repo_id, revision=revision)
+    except RepositoryNotFoundError:
+        raise ValueError(
+            f"Model repo {repo_id!r} not found on the Hub ({api.endpoint}): check the repo id and your token, "
+            "or push the policy first (lerobot-o2o-hub --kind=policy --action=push)"
+        ) from None
+    except RevisionNotFoundError:
+        refs = api.list_repo_refs(repo_id)
+        names = [r.name for r in (*refs.branches, *refs.tags)]
+        raise ValueError(
+            f"Revision {revision!r} not found in model repo {repo_id!r} (refs: {', '.join(names)}): "
+            "pass one of those or a commit id"
+        ) from None
+    if not api.file_exists(repo_id, "config.json", revision=revision):
+        raise ValueError(f"Model repo {repo_id!r} has no config.json: it holds no LeRobot policy")
+    local = snapshot_download(repo_id, revision=revision, local_dir=None if root is None else Path(root))
+    return Path(local)
+
+
+# what a saved LeRobot policy of this project holds (the model card and the processors' stats aside)
+POLICY_FILES = ("config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json")

@@ -186,6 +186,25 @@ class O2OFetchEnv(gym.Env):
         info = self._info(bool(stock_info["is_success"]))
         return self._observation(), float(reward), bool(terminated), bool(truncated), info
 
+    # MuJoCo's whole integration state: time, qpos, qvel, actuators, warm start, controls, mocap targets
+    _PHYSICS = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The episode in progress (physics and goal), for a checkpoint taken mid-episode: :meth:`restore`
+        continues it exactly."""
+        model, data = self.sim.model, self.sim.data
+        physics = np.empty(mujoco.mj_stateSize(model, self._PHYSICS))
+        mujoco.mj_getState(model, data, physics, self._PHYSICS)
+        return {"physics": physics, "goal": self.sim.goal.copy()}
+
+    def restore(self, snapshot: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Back to a :meth:`snapshot`; returns the observation there."""
+        mujoco.mj_setState(self.sim.model, self.sim.data, snapshot["physics"], self._PHYSICS)
+        self.sim.goal = np.asarray(snapshot["goal"]).copy()
+        self._move_goal_marker_and_camera()  # (runs mj_forward: positions and contacts as after the step)
+        self.state = FetchState.from_goal_obs(self.sim._get_obs())
+        return self._observation()
+
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
         """The stock env's sparse reward for (batches of) goals: 0 within the success distance, -1 beyond
         (what hindsight relabelling recomputes)."""

@@ -39,3 +39,13 @@ class TrainStats:
             row["explore_success"] = sum(self.episodes) / len(self.episodes)
         self.reset()
         return row
+
+    def state_dict(self) -> dict[str, object]:
+        """The window so far (checkpointed, so a resumed run's next row covers the whole window)."""
+        return {"sums": dict(self.sums), "counts": dict(self.counts), "episodes": list(self.episodes)}
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        self.reset()
+        self.sums.update(state["sums"])
+        self.counts.update(state["counts"])
+        self.episodes.extend(state["episodes"])

@@ -227,8 +227,9 @@ class Trainer:
         self.hindsight = self._hindsight()
         self.env_steps = 0  # online env steps so far
         self.eval_rows: list[dict[str, Any]] = []
-        # since the last eval row (not checkpointed: after a resume, since the resume)
-        self.train_stats = TrainStats()
+        self.train_stats = TrainStats()  # since the last eval row
+        self.current_frame: int | None = None  # the buffer frame of the online env's current observation
+        self.resumed_episode: dict[str, Any] | None = None  # from a checkpoint, for run_online
 
     # -- set-up ----------------------------------------------------------------------------------------
     @staticmethod
@@ -346,8 +347,15 @@ class Trainer:
 
         cfg, pcfg = self.cfg, self.policy.config
         first_step = self.env_steps  # > 0 after a resume: throughput counts this process's steps only
-        obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
-        current, batch = self._insert_frame(obs)
+        if self.resumed_episode is not None:  # a checkpoint taken mid-episode: go on exactly from there
+            obs = self.env.unwrapped.restore(self.resumed_episode["env"])
+            self.env._elapsed_steps = self.resumed_episode["elapsed_steps"]
+            current, batch = self.resumed_episode["frame"], self.featurizer.lerobot_batch(obs)
+            self.resumed_episode = None
+        else:
+            obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
+            current, batch = self._insert_frame(obs)
+        self.current_frame = current
         start, updates_time = time.perf_counter(), 0.0
         with tqdm(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
             while self.env_steps < cfg.online_steps:
@@ -361,6 +369,7 @@ class Trainer:
                     self.train_stats.add_episode(step_info["is_success"])
                     obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
                     current, batch = self._insert_frame(obs)
+                self.current_frame = current
                 tic = time.perf_counter()
                 for _ in range(cfg.updates_per_step):
                     self.update(t)
@@ -429,11 +438,25 @@ class Trainer:
                 "rng": _rng_state(self.rng),
                 "eval_rows": self.eval_rows,
                 "config": resolved_config(self.cfg),
+                "train_stats": self.train_stats.state_dict(),
+                "episode": self._episode_state(),
             },
             tmp / "trainer_state.pt",
         )
         np.savez(tmp / "buffer.npz", **self.buffer.state_dict())
         replace_dir(tmp, ckpt)
+
+    def _episode_state(self) -> dict[str, Any] | None:
+        """The online episode in progress (None before the first online step): the simulator's state, the
+        time limit's count and the buffer frame of the current observation. A run resumed from it takes the
+        same next step as the uninterrupted run."""
+        if self.current_frame is None:
+            return None
+        return {
+            "env": self.env.unwrapped.snapshot(),
+            "elapsed_steps": self.env._elapsed_steps,
+            "frame": self.current_frame,
+        }
 
     def keep_offline_checkpoint(self) -> Path:
         """Copy checkpoint/ (just written at the end of the offline phase) to offline_checkpoint/, atomically."""
@@ -504,6 +527,15 @@ class Trainer:
         self.env_steps = state["env_steps"]
         self.eval_rows = state["eval_rows"]
         _set_rng_state(self.rng, state["rng"])
+        if "episode" not in state:  # written before checkpoints kept the episode in progress
+            log.warning(
+                "%s predates checkpoints of the online episode in progress: the run goes on with a new "
+                "episode, so it is not the uninterrupted run from here on",
+                ckpt,
+            )
+        self.resumed_episode = state.get("episode")
+        if "train_stats" in state:  # (older checkpoints: the next eval row's train_* cover the resumed part)
+            self.train_stats.load_state_dict(state["train_stats"])
         log.info("resumed from %s at update %d, env step %d", ckpt, self.t, self.env_steps)
         return diff
 

@@ -1,20 +1,21 @@
-"""The main job on the shipped default (``make quickstart``): pretrain → offline → online → evaluate, on Reach.
+"""The main job (``make quickstart``): train a working policy, evaluate it with LeRobot, then demo the pixel
+pipeline. A few minutes on 2 CPU cores.
 
-On the shipped 10 Reach expert demos (``datasets/reach_expert``), with budgets cut so the whole job takes a
-few minutes on 2 CPU cores:
+1. **The method, from true state.** O2O-TD3 with the shipped recipe (``configs/o2o/reach_state.json``:
+   TD3+BC offline on the 10 shipped Reach demos, then online with hindsight goals, the better of the RL and
+   the offline actor, and a Q-filtered BC term), with a cut online budget.
+2. **LeRobot's own evaluation.** ``lerobot-eval`` on the saved policy; its success rate is read from the
+   ``eval_info.json`` it writes. The job fails if the policy does not work (below ``min_success``).
+3. **The pixel pipeline, as a demo.** A CURL encoder pretrained briefly on the demos' three camera views and
+   O2O-TD3 on its frozen features, with budgets far below what learns from pixels: it shows every stage
+   runs (record → pretrain → train → evaluate), not the method's pixel results (docs/benchmarks.md).
 
-1. pretrain a CURL encoder on the demos' three views (``lerobot-o2o-pretrain``);
-2. train O2O-TD3 on its frozen features: TD3+BC offline, the scheduled transition, TD3 online
-   (``lerobot-o2o-train``);
-3. evaluate the saved LeRobot policy with LeRobot's own ``lerobot-eval``;
-
-then print where the results and plots are. The full-budget runs are ``configs/o2o/<task>.json``.
+Everything goes to ``output_dir``; an existing one is replaced only with ``--overwrite=true``.
 """
 
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import subprocess
 import sys
@@ -24,90 +25,146 @@ from pathlib import Path
 
 from lerobot_o2o.scripts.cli import run_cli
 
+ROOT = Path(__file__).resolve().parents[2]
+
 
 @dataclass
 class QuickstartConfig:
-    task: str = "reach"  # the small task the main job runs on
-    pretrain_updates: int = 300  # CURL updates (the full recipe: 1600)
-    offline_steps: int = 2000  # TD3+BC updates on the demos (full: 5000)
-    transition_steps: int = 2000  # the bc_weight / exploration hand-over (full: 5000)
-    online_steps: int = 3000  # env steps online (full: 10000 on Reach)
-    eval_every: int = 1000  # env steps between evaluations
-    eval_episodes: int = 10  # episodes per evaluation (and for lerobot-eval)
+    task: str = "reach"  # the task the main job trains on
+    state_config: str = "configs/o2o/reach_state.json"  # the shipped recipe's training config
+    online_steps: int = 2000  # env steps online for the state policy (the recipe: 10000 on Reach)
+    eval_episodes: int = 20  # episodes per evaluation, and for lerobot-eval
+    min_success: float = 80.0  # lerobot-eval success (%) below which the job reports a failure
+    pixels: bool = True  # also run the pixel-pipeline demo (step 3)
+    pixel_pretrain_updates: int = 30  # CURL updates in the demo (a real encoder: 1600)
+    pixel_offline_steps: int = 500  # offline updates in the demo (the paper: 5000)
+    pixel_online_steps: int = 1000  # online env steps in the demo (the paper's Reach budget: 10000+)
     seed: int = 0  # seeds everything
-    output_dir: str = "outputs/quickstart"  # everything the job writes goes here (replaced on each run)
+    output_dir: str = "outputs/quickstart"  # everything the job writes goes here
+    overwrite: bool = False  # replace an existing output_dir (never without this flag)
+
+    def __post_init__(self):
+        for name in ("online_steps", "eval_episodes", "pixel_pretrain_updates", "pixel_online_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name}={getattr(self, name)}: use 1 or more")
+        if not 0.0 <= self.min_success <= 100.0:
+            raise ValueError(f"--min_success={self.min_success}: a percentage in [0, 100]")
 
 
 def run(cfg: QuickstartConfig) -> None:
+    out = Path(cfg.output_dir)
+    if out.exists() and any(out.iterdir()):
+        if not cfg.overwrite:
+            raise FileExistsError(
+                f"{out} already exists: pass --overwrite=true to replace it, or another --output_dir"
+            )
+        shutil.rmtree(out)
+    start = time.perf_counter()
+    steps = 3 if cfg.pixels else 2
+
+    print(f"[1/{steps}] O2O-TD3 from true state on {cfg.task} ({cfg.state_config})", flush=True)
+    state_run = _train(
+        cfg, [f"--config_path={ROOT / cfg.state_config}"], out / "state", cfg.online_steps, cfg.eval_episodes
+    )
+
+    print(f"[2/{steps}] lerobot-eval on the trained policy ({cfg.eval_episodes} episodes)", flush=True)
+    success = lerobot_eval(state_run / "policy", cfg, out / "state_lerobot_eval", "state")
+
+    pixel_run = encoder = None
+    if cfg.pixels:
+        print(f"[3/{steps}] demo of the pixel pipeline (budgets far below what learns)", flush=True)
+        encoder = _pretrain(cfg, out / "pixels_encoder")
+        pixel_run = _train(
+            cfg,
+            [
+                f"--config_path={ROOT / 'configs' / 'o2o' / f'{cfg.task}.json'}",
+                f"--policy.encoder_path={encoder}",
+                f"--policy.offline_steps={cfg.pixel_offline_steps}",
+                f"--policy.transition_steps={cfg.pixel_online_steps // 2}",
+            ],
+            out / "pixels",
+            cfg.pixel_online_steps,
+            eval_episodes=10,  # ten envs rendering three views each
+        )
+
+    rows = [json.loads(line) for line in (state_run / "eval.jsonl").read_text().splitlines()]
+    print(f"\nquickstart done in {time.perf_counter() - start:.0f} s")
+    print(f"  state policy, success by online env step: {_curve(rows)}")
+    print(f"  lerobot-eval ({cfg.eval_episodes} episodes): {success:.0f}% success")
+    print(f"  policy (LeRobot format): {state_run / 'policy'}")
+    print(f"  eval log and curve:      {state_run / 'eval.csv'}, {state_run / 'learning_curve.png'}")
+    print(f"  lerobot-eval videos:     {out / 'state_lerobot_eval' / 'videos'}")
+    if pixel_run is not None:
+        pixel_rows = [json.loads(line) for line in (pixel_run / "eval.jsonl").read_text().splitlines()]
+        print(f"  pixel demo (not a result), success by online env step: {_curve(pixel_rows)}")
+        print(f"  pixel demo: encoder {encoder}, policy {pixel_run / 'policy'}")
+    if success < cfg.min_success:
+        raise QuickstartFailed(
+            f"the state policy scored {success:.0f}% in lerobot-eval, below {cfg.min_success:.0f}%: "
+            f"see {state_run / 'eval.csv'}"
+        )
+
+
+class QuickstartFailed(RuntimeError):
+    """The main job ran but its policy does not work."""
+
+
+def _curve(rows: list[dict]) -> str:
+    return ", ".join(f"{r['env_step']}: {r['success']:.0%}" for r in rows)
+
+
+def _train(cfg: QuickstartConfig, args: list[str], out: Path, online_steps: int, eval_episodes: int) -> Path:
+    import draccus
+
     import lerobot_policy_o2o  # noqa: F401  (the LeRobot configs)
-    from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig, train
+    from lerobot_o2o.rl.trainer import TrainConfig, train
+
+    tcfg = draccus.parse(
+        TrainConfig,
+        args=[
+            *args,
+            f"--online_steps={online_steps}",
+            f"--eval.episodes={eval_episodes}",
+            f"--checkpoint_every={online_steps}",
+            f"--seed={cfg.seed}",
+            f"--output_dir={out}",
+        ],
+    )
+    return train(tcfg)
+
+
+def _pretrain(cfg: QuickstartConfig, out: Path) -> Path:
     from lerobot_o2o.scripts import pretrain as pretrain_cli
 
-    out = Path(cfg.output_dir)
-    shutil.rmtree(out, ignore_errors=True)
-    out.mkdir(parents=True)
-    start = time.perf_counter()
-    dataset = DatasetConfig(repo_id=f"lerobot_o2o/{cfg.task}_expert", root=f"datasets/{cfg.task}_expert")
-
-    print(f"[1/3] pretraining a CURL encoder on {dataset.root} ({cfg.pretrain_updates} updates)", flush=True)
     pcfg = pretrain_cli.PretrainConfig(
-        dataset=pretrain_cli.DatasetInputConfig(repo_id=dataset.repo_id, root=dataset.root),
-        output_dir=str(out / "encoder"),
+        dataset=pretrain_cli.DatasetInputConfig(
+            repo_id=f"lerobot_o2o/{cfg.task}_expert", root=str(ROOT / "datasets" / f"{cfg.task}_expert")
+        ),
+        output_dir=str(out),
     )
-    pcfg.curl.updates, pcfg.curl.seed = cfg.pretrain_updates, cfg.seed
-    encoder = pretrain_cli.run(pcfg)
+    pcfg.curl.updates, pcfg.curl.seed = cfg.pixel_pretrain_updates, cfg.seed
+    return pretrain_cli.run(pcfg)
 
-    print("[2/3] O2O-TD3: offline TD3+BC -> scheduled transition -> online TD3", flush=True)
-    tcfg = TrainConfig(
-        task=cfg.task,
-        dataset=dataset,
-        online_steps=cfg.online_steps,
-        seed=cfg.seed,
-        eval=EvalConfig(every=cfg.eval_every, episodes=cfg.eval_episodes),
-        checkpoint_every=cfg.online_steps,
-        output_dir=str(out / "o2o"),
-    )
-    tcfg.policy.encoder_path = str(encoder)
-    tcfg.policy.offline_steps, tcfg.policy.transition_steps = cfg.offline_steps, cfg.transition_steps
-    tcfg.policy.device = "cpu"
-    run_dir = train(tcfg)
 
-    print("[3/3] evaluating the saved policy with lerobot-eval", flush=True)
-    lerobot_eval = Path(sys.executable).parent / "lerobot-eval"
-    proc = subprocess.run(
-        [
-            str(lerobot_eval),
-            f"--policy.path={run_dir / 'policy'}",
-            "--env.type=o2o_fetch",
-            f"--env.task={cfg.task}",
-            f"--eval.n_episodes={cfg.eval_episodes}",
-            "--eval.batch_size=1",
-            "--policy.device=cpu",
-            f"--seed={cfg.seed}",
-            f"--output_dir={out / 'lerobot_eval'}",
-        ],
-        capture_output=True,
-        text=True,
-    )
+def lerobot_eval(policy: Path, cfg: QuickstartConfig, out: Path, obs_type: str) -> float:
+    """Run LeRobot's ``lerobot-eval`` on a saved policy; returns its success rate (%) from ``eval_info.json``."""
+    cmd = [
+        str(Path(sys.executable).parent / "lerobot-eval"),
+        f"--policy.path={policy}",
+        "--env.type=o2o_fetch",
+        f"--env.task={cfg.task}",
+        f"--env.obs_type={obs_type}",
+        f"--eval.n_episodes={cfg.eval_episodes}",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--seed={cfg.seed}",
+        f"--output_dir={out}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"lerobot-eval failed: {proc.stderr.strip().splitlines()[-1]}")
-    match = re.search(r"'pc_success': ([0-9.]+)", proc.stdout + proc.stderr)
-    lerobot_success = float(match.group(1)) if match else float("nan")
-
-    rows = [json.loads(line) for line in (run_dir / "eval.jsonl").read_text().splitlines()]
-    print(
-        f"\nquickstart done in {time.perf_counter() - start:.0f} s ({cfg.task}, budgets cut for a quick run)"
-    )
-    print(
-        "  success at the final step, by online env step: "
-        + ", ".join(f"{r['env_step']}: {r['success']:.0%}" for r in rows)
-    )
-    print(f"  lerobot-eval ({cfg.eval_episodes} episodes, any-step success): {lerobot_success:.0f}%")
-    print(f"  encoder:        {encoder}")
-    print(f"  eval log:       {run_dir / 'eval.csv'}")
-    print(f"  learning curve: {run_dir / 'learning_curve.png'}")
-    print(f"  policy:         {run_dir / 'policy'}  (LeRobot format: from_pretrained / lerobot-eval)")
-    print(f"  lerobot-eval:   {out / 'lerobot_eval'} (videos)")
+        raise RuntimeError(f"lerobot-eval failed:\n{proc.stderr[-3000:]}")
+    info = json.loads((out / "eval_info.json").read_text())
+    return float(info["overall"]["pc_success"])
 
 
 def main(args: list[str] | None = None) -> None:

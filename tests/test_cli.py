@@ -1,0 +1,34 @@
+"""The console scripts a user types first: ``--help`` works for every one, and bad input stops early."""
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPTS = sorted(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"])
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_help_of_every_console_script(script):
+    exe = Path(sys.executable).parent / script
+    proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.startswith("usage:") and "--" in proc.stdout
+    assert "Adroit" not in proc.stderr  # gymnasium-robotics' import notice is silenced
+
+
+def test_quickstart_never_replaces_an_existing_output_dir_without_overwrite(tmp_path, capsys):
+    from lerobot_o2o.scripts import quickstart
+
+    kept = tmp_path / "out" / "mine.txt"
+    kept.parent.mkdir()
+    kept.write_text("a user's file")
+    with pytest.raises(SystemExit) as exit_info:
+        quickstart.main([f"--output_dir={kept.parent}"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "already exists: pass --overwrite=true" in err[0]
+    assert kept.read_text() == "a user's file"
