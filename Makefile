@@ -34,4 +34,4 @@ benchmark:  ## env throughput, render cost, expert success, recording time (minu
 	$(PY) benchmarks/throughput.py
 
 table:  ## aggregate every benchmark cell in benchmarks/results/ into table.md + figures, embedded in docs/benchmarks.md (cells: benchmarks/run_cell.py)
-	$(PY) benchmarks/aggregate.py --page docs/benchmarks.md
+	$(PY) benchmarks/aggregate.py --page docs/benchmarks.md --readme README.md

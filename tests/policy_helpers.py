@@ -1,7 +1,5 @@
 """Helpers the policy tests share: state-mode features, random feature batches, a lerobot-eval run."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import torch
@@ -34,19 +32,9 @@ def feature_batch(n=32, seed=0):
 
 
 def run_lerobot_eval(policy_path: Path, output_dir: Path, episodes: int, *env_flags: str) -> None:
-    """``lerobot-eval`` of a saved policy on o2o_fetch Reach (CPU, one env) in a subprocess; asserts that it
-    ran ``episodes`` episodes."""
-    cmd = [
-        str(Path(sys.executable).parent / "lerobot-eval"),
-        f"--policy.path={policy_path}",
-        "--env.type=o2o_fetch",
-        "--env.task=reach",
-        *env_flags,
-        f"--eval.n_episodes={episodes}",
-        "--eval.batch_size=1",
-        "--policy.device=cpu",
-        f"--output_dir={output_dir}",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert f"'n_episodes': {episodes}" in proc.stdout + proc.stderr
+    """``lerobot-eval`` of a saved policy on o2o_fetch Reach (CPU, one env); asserts that it ran ``episodes``
+    episodes (its eval_info.json)."""
+    from lerobot_o2o.rl.evaluate import run_lerobot_eval as lerobot_eval
+
+    overall = lerobot_eval(policy_path, "reach", output_dir, episodes, extra_args=env_flags)
+    assert overall["n_episodes"] == episodes

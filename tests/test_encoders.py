@@ -431,6 +431,7 @@ def test_cli_feeds_the_datasets_columns_to_the_auxiliaries(dataset_root, tmp_pat
         (["--curl.cameras=[global,top]"], "invalid cameras ['global', 'top']"),
         (["--push_to_hub=true"], "--push_to_hub=true needs the model repo"),
         (["--curl.batch_size=64"], "24 frames, fewer than batch_size=64"),
+        (["--push_to_hub=true", "--repo_id=no-namespace"], "invalid --repo_id='no-namespace'"),
     ],
 )
 def test_cli_rejects_bad_input_with_one_line(dataset_root, tmp_path, extra, message, capsys):
@@ -444,9 +445,113 @@ def test_cli_rejects_bad_input_with_one_line(dataset_root, tmp_path, extra, mess
 
 
 def test_cli_rejects_a_missing_dataset_folder(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        pretrain_cli.main([f"--dataset.root={tmp_path / 'nope'}", f"--output_dir={tmp_path / 'out'}"])
-    assert "no LeRobot dataset in" in capsys.readouterr().err
+    # (the message is lerobot_o2o.data.load's: "dataset folder ... does not exist", once "no LeRobot dataset in")
+    missing = tmp_path / "missing"
+    with pytest.raises(SystemExit) as exit_info:
+        pretrain_cli.main([f"--dataset.root={missing}", f"--output_dir={tmp_path / 'out'}"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith(f"lerobot-o2o-pretrain: error: dataset folder {str(missing)!r} does not exist")
+    assert "--dataset.root" in err[0]  # ... and how to fix it
+    assert not list(tmp_path.iterdir())  # no --output_dir, no partial folder
+
+
+def test_cli_keeps_the_traceback_of_an_internal_error(dataset_root, tmp_path, monkeypatch, capsys):
+    import importlib
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("bug")
+
+    monkeypatch.setattr(importlib.import_module("lerobot_o2o.encoders.pretrain"), "pretrain", broken)
+    with pytest.raises(RuntimeError, match="bug"):
+        pretrain_cli.main([f"--dataset.root={dataset_root}", f"--output_dir={tmp_path / 'out'}", *TINY_ARGS])
+    assert "error:" not in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+class _HubCalled(Exception):
+    pass
+
+
+@pytest.fixture
+def no_hub(monkeypatch):
+    """snapshot_download replaced: each call is recorded and raises _HubCalled."""
+    import huggingface_hub
+
+    calls = []
+
+    def snapshot_download(repo_id, **kwargs):
+        calls.append(repo_id)
+        raise _HubCalled(repo_id)
+
+    monkeypatch.setattr(huggingface_hub, "snapshot_download", snapshot_download)
+    return calls
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "outputs/encoders/nope",  # not a <namespace>/<name> repo id
+        "outputs/nope",  # a repo id in form, but outputs/ is a local folder
+        "./nope",
+        "./outputs/nope",
+        "../nope",
+        "~/lerobot-o2o-no-such-encoder",
+        "/no/such/encoder",
+        "nope",  # no namespace
+        "me/bad..name",  # huggingface_hub refuses the name
+    ],
+)
+def test_a_missing_local_encoder_path_is_a_missing_folder_without_asking_the_hub(
+    name, tmp_path, monkeypatch, no_hub
+):
+    from lerobot_o2o.errors import InputNotFoundError
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "outputs" / "encoders").mkdir(parents=True)
+    with pytest.raises(InputNotFoundError, match="no encoder folder") as error:
+        FrozenEncoder.from_pretrained(name)
+    message = _one_line(error)
+    assert "output folder of lerobot-o2o-pretrain" in message
+    if name == "outputs/nope":
+        assert "read as a path, not a Hub repo id, since 'outputs' is a local folder" in message
+    assert no_hub == []
+
+
+def test_an_encoder_repo_id_is_asked_of_the_hub(tmp_path, monkeypatch, no_hub):
+    monkeypatch.chdir(tmp_path)  # no local folder "me"
+    with pytest.raises(_HubCalled):
+        FrozenEncoder.from_pretrained("me/curl_reach")
+    assert no_hub == ["me/curl_reach"]
+
+
+def test_bad_encoder_input_is_an_o2o_error(checkpoint, dataset_root, tmp_path):
+    from lerobot_o2o.encoders.checkpoint import resolve_checkpoint
+    from lerobot_o2o.errors import ConfigError, InputNotFoundError, OutputExistsError
+
+    with pytest.raises(InputNotFoundError):
+        FrozenEncoder.from_pretrained(tmp_path / "nothing")
+    with pytest.raises(ConfigError, match="is for Hub repo ids"):
+        resolve_checkpoint(checkpoint, revision="main")
+    with pytest.raises(ConfigError, match="outputs 32-d features"):
+        FrozenEncoder.from_pretrained(checkpoint, feature_dim=256)
+    with pytest.raises(ConfigError, match="has no camera"):
+        load_frames(dataset_root, ["global", "side"], SIZE)
+    with pytest.raises(ConfigError, match="expected 100x100 images"):
+        load_frames(dataset_root, CAMERAS, 100)
+    with pytest.raises(OutputExistsError, match="already exists"):
+        write_output(None, checkpoint)
+    (tmp_path / "not_curl").mkdir()
+    (tmp_path / "not_curl" / "model.safetensors").write_bytes(b"")
+    (tmp_path / "not_curl" / "config.json").write_text('{"type": "o2o_td3"}')
+    with pytest.raises(ConfigError, match="is not a CURL encoder config") as error:
+        FrozenEncoder.from_pretrained(tmp_path / "not_curl")
+    _one_line(error)
+    (tmp_path / "not_curl" / "config.json").write_text("{not json")
+    with pytest.raises(ConfigError, match="is not valid JSON") as error:
+        FrozenEncoder.from_pretrained(tmp_path / "not_curl")
+    _one_line(error)
 
 
 # -- the Hub -------------------------------------------------------------------------------------------

@@ -294,3 +294,52 @@ def test_policy_push_and_pull_mistakes_say_so_in_one_line(local_hub, tmp_path):
     push_policy(_saved_policy(tmp_path / "policy"), "o2o-tests/present")
     with pytest.raises(ValueError, match="Revision 'nope' not found in model repo"):
         pull_policy("o2o-tests/present", revision="nope")
+
+
+# -- errors: bad input is one line, exit status 2, nothing written; a bug keeps its traceback --------------
+@pytest.mark.parametrize("kind", ["dataset", "policy"])
+def test_cli_pull_of_a_missing_repo_exits_2_with_one_line_and_writes_nothing(
+    local_hub, kind, tmp_path, capsys
+):
+    root = tmp_path / "pulled"
+    with pytest.raises(SystemExit) as exit_info:
+        hub_cli.main(
+            [f"--kind={kind}", "--action=pull", "--repo_id=o2o-tests/nothing-here", f"--root={root}"]
+        )
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1, err
+    assert (
+        err[0].startswith("lerobot-o2o-hub: error: ")
+        and "'o2o-tests/nothing-here' not found on the Hub" in err[0]
+    )
+    assert "push" in err[0]  # ... and how to fix it
+    assert not list(tmp_path.iterdir())
+
+
+def test_bad_hub_input_is_an_o2o_error(local_hub, tmp_path):
+    from lerobot_o2o.data.hub import pull_policy, push_policy
+    from lerobot_o2o.errors import ConfigError, InputNotFoundError
+
+    with pytest.raises(ConfigError, match="not found on the Hub"):
+        pull_dataset("o2o-tests/nothing-here")
+    with pytest.raises(ConfigError, match="Invalid repo id"):
+        pull_dataset("no-namespace")
+    with pytest.raises(ConfigError, match="not found on the Hub"):
+        pull_policy("o2o-tests/nothing-here")
+    with pytest.raises(InputNotFoundError, match="No LeRobot dataset in"):
+        push_dataset(tmp_path / "nothing", "o2o-tests/x")
+    with pytest.raises(InputNotFoundError, match="not a saved LeRobot policy"):
+        push_policy(tmp_path / "nothing", "o2o-tests/x")
+
+
+def test_cli_keeps_the_traceback_of_an_internal_error(monkeypatch, capsys):
+    from lerobot_o2o.data import hub
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("bug")
+
+    monkeypatch.setattr(hub, "pull_dataset", broken)
+    with pytest.raises(RuntimeError, match="bug"):
+        hub_cli.main(["--action=pull", "--repo_id=o2o-tests/anything"])
+    assert "error:" not in capsys.readouterr().err

@@ -74,3 +74,44 @@ def test_env_config_rejects_bad_input(kwargs, message):
 
     with pytest.raises(ValueError, match=message):
         O2OFetchEnvConfig(**kwargs)
+
+
+def test_a_policy_that_cannot_work_with_its_inputs_is_bad_input(tmp_path, monkeypatch):
+    """What a policy built from a dataset's features refuses is an O2OError (one line in the CLIs, no
+    traceback), and a missing encoder folder is reported as such without asking the Hub."""
+    import huggingface_hub
+    from lerobot.configs import FeatureType, PolicyFeature
+    from policy_helpers import STATE_INPUTS, state_config
+
+    from lerobot_o2o.errors import ConfigError, InputNotFoundError
+    from lerobot_o2o.policies.o2o_td3 import O2OTD3Config
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    three_d = {"action": PolicyFeature(FeatureType.ACTION, (3,))}
+    config = O2OTD3Config(
+        device="cpu", push_to_hub=False, input_features=STATE_INPUTS, output_features=three_d
+    )
+    with pytest.raises(ConfigError, match=r"expects a \(4,\) 'action' feature"):
+        O2OTD3Policy(config)
+    agent_pos_only = state_config(O2OTD3Config, her_ratio=0.5)
+    agent_pos_only.input_features = {"observation.state": STATE_INPUTS["observation.state"]}
+    with pytest.raises(ConfigError, match="her_ratio relabels the goal"):
+        O2OTD3Policy(agent_pos_only)
+    with pytest.raises(ConfigError, match=r"the dataset statistics have no mean of observation\.state"):
+        O2OTD3Policy(state_config(O2OTD3Config), dataset_stats={"observation.environment_state": {}})
+
+    def no_hub(*args, **kwargs):
+        raise AssertionError("asked the Hub")
+
+    monkeypatch.setattr(huggingface_hub, "snapshot_download", no_hub)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "outputs").mkdir()
+    pixels = O2OTD3Config(
+        device="cpu",
+        push_to_hub=False,
+        encoder_path="outputs/encoders/nope",
+        input_features={"observation.images.global": PolicyFeature(FeatureType.VISUAL, (3, 100, 100))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))},
+    )
+    with pytest.raises(InputNotFoundError, match="no encoder folder 'outputs/encoders/nope'"):
+        O2OTD3Policy(pixels)

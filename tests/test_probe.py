@@ -37,3 +37,10 @@ def test_a_constant_target_has_no_r2_and_one_episode_cannot_select_alpha():
     assert r2_score(np.ones((5, 3)), np.zeros((5, 3))) is None
     with pytest.raises(ValueError, match="needs >= 2 episodes"):
         select_alpha(np.zeros((4, 2)), np.zeros((4, 1)), np.zeros(4))
+
+
+def test_a_fitting_set_of_one_episode_is_bad_input_with_the_fix():
+    from lerobot_o2o.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"found 1: fit the probe on a dataset of 2 or more episodes"):
+        select_alpha(np.zeros((4, 2)), np.zeros((4, 1)), np.zeros(4))

@@ -165,7 +165,7 @@ def test_cli_refuses_an_existing_folder_before_rendering(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1] == (
         f"lerobot-o2o-record: error: dataset folder {tmp_path / 'x'} already exists: "
-        "pass --overwrite=true to replace it, or choose another --root"
+        "pass --overwrite=true to replace it, or choose another --dataset.root"
     )
 
 
@@ -185,3 +185,64 @@ def test_spec_fields_are_checked():
         100,
         3,
     )
+
+
+# -- errors: bad input is one line, exit status 2, nothing written; a bug keeps its traceback --------------
+def test_cli_into_an_existing_folder_exits_2_with_one_line_and_leaves_it_as_it_was(tmp_path, capsys):
+    root = tmp_path / "x"
+    root.mkdir()
+    (root / "mine.txt").write_text("kept")
+    with pytest.raises(SystemExit) as exit_info:
+        record_cli.main(["--num_episodes=1", f"--image_size={SIZE}", f"--dataset.root={root}"])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"lerobot-o2o-record: error: dataset folder {root} already exists: pass --overwrite=true to replace "
+        "it, or choose another --dataset.root"
+    ]
+    assert [p.name for p in tmp_path.iterdir()] == ["x"]  # no partial folder beside it
+    assert [p.name for p in root.iterdir()] == ["mine.txt"] and (root / "mine.txt").read_text() == "kept"
+
+
+def test_cli_with_an_expert_that_keeps_failing_exits_2_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    from lerobot_o2o import experts
+
+    class Still:
+        def reset(self):
+            pass
+
+        def act(self, state):
+            return np.zeros(4, dtype=np.float32)
+
+    monkeypatch.setattr(experts, "make_expert", lambda *a, **k: Still())
+    root = tmp_path / "f"
+    args = ["--num_episodes=1", "--max_attempts=1", f"--image_size={SIZE}", f"--dataset.root={root}"]
+    with pytest.raises(SystemExit) as exit_info:
+        record_cli.main(args)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err  # the progress bar, then the error
+    assert "Traceback" not in err and err.count("error:") == 1
+    last = err.strip().splitlines()[-1]
+    assert (
+        last.startswith("lerobot-o2o-record: error: only 0/1 successful episodes")
+        and "--max_attempts" in last
+    )
+    assert not list(tmp_path.iterdir())
+
+
+def test_bad_recording_input_is_an_o2o_error():
+    from lerobot_o2o.errors import ConfigError, OutputExistsError
+
+    with pytest.raises(ConfigError, match="unknown mode 'random'"):
+        RecordingSpec(mode="random")
+    with pytest.raises(OutputExistsError):
+        rec.check_destination(rec.Path(__file__).parent, overwrite=False)
+
+
+def test_cli_keeps_the_traceback_of_an_internal_error(tmp_path, monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise RuntimeError("bug")
+
+    monkeypatch.setattr(rec, "record", broken)
+    with pytest.raises(RuntimeError, match="bug"):
+        record_cli.main([f"--image_size={SIZE}", f"--dataset.root={tmp_path / 'x'}"])
+    assert "error:" not in capsys.readouterr().err

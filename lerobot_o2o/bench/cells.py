@@ -19,6 +19,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from lerobot_o2o.errors import ConfigError, O2OError
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 
 log = logging.getLogger(__name__)
@@ -53,7 +54,7 @@ def methods() -> list[str]:
 def load_method(method: str) -> dict[str, Any]:
     path = METHODS_DIR / f"{method}.json"
     if not path.exists():
-        raise ValueError(f"unknown method {method!r}: choose one of {methods()} (files in {METHODS_DIR})")
+        raise ConfigError(f"unknown method {method!r}: choose one of {methods()} (files in {METHODS_DIR})")
     return json.loads(path.read_text())
 
 
@@ -77,13 +78,16 @@ def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
 def compose(task: str, method: str, obs: str = "state") -> dict[str, Any]:
     """The training config of a cell: the task's config with the method's overrides."""
     if obs not in ("state", "pixels"):
-        raise ValueError(f"obs={obs!r}: use 'state' or 'pixels'")
+        raise ConfigError(f"obs={obs!r}: use 'state' or 'pixels'")
     spec = load_method(method)
     if obs == "state" and spec.get("pixels_only"):
-        raise ValueError(f"method {method!r} is about the cameras/encoder: it has no state-observation mode")
+        raise ConfigError(
+            f"method {method!r} is about the cameras/encoder: it has no state-observation mode; use obs='pixels'"
+        )
     base_path = TASK_CONFIGS / (f"{task}.json" if obs == "pixels" else f"{task}_state.json")
     if not base_path.exists():
-        raise ValueError(f"no training config for task {task!r} ({base_path})")
+        tasks = sorted({p.stem.removesuffix("_state") for p in TASK_CONFIGS.glob("*.json")})
+        raise ConfigError(f"no training config for task {task!r} ({base_path}): choose one of {tasks}")
     overrides = json.loads(json.dumps(method_overrides(method)).replace("{task}", task))
     return _merge(json.loads(base_path.read_text()), overrides)
 
@@ -95,7 +99,10 @@ def method_overrides(method: str) -> dict[str, Any]:
     if "base" not in spec:
         return spec["overrides"]
     if spec["base"] == method:
-        raise ValueError(f"method {method!r} names itself as its base")
+        raise ConfigError(
+            f"method {method!r} names itself as its base ({METHODS_DIR / f'{method}.json'}): name another "
+            'method, or drop "base"'
+        )
     return _merge(method_overrides(spec["base"]), spec["overrides"])
 
 
@@ -120,7 +127,7 @@ def run_cell(
     try:
         lock.open("x").close()  # one process per cell: two would resume and overwrite the same run
     except FileExistsError:
-        raise RuntimeError(
+        raise CellRunningError(
             f"cell {task}/{cell}/seed{seed} is already running ({lock} exists); if no process runs it "
             "(a killed run leaves the lock behind), delete the lock and run again"
         ) from None
@@ -130,6 +137,10 @@ def run_cell(
         )
     finally:
         lock.unlink(missing_ok=True)
+
+
+class CellRunningError(O2OError, RuntimeError):
+    """Another process holds the cell's lock (or a killed one left it behind)."""
 
 
 def _run_locked(
@@ -146,7 +157,7 @@ def _run_locked(
     config["output_dir"] = str(run_dir)
     resume = (run_dir / "checkpoint" / "trainer_state.pt").exists()
     if extend and not (resume and online_steps):
-        raise ValueError(
+        raise ConfigError(
             f"--extend continues a cell that has run: {run_dir} has no checkpoint, or no --online_steps was "
             "given (the new, larger budget)"
         )

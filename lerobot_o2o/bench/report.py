@@ -216,6 +216,76 @@ def handover_lines(cells: list[Cell]) -> list[str]:
     ]
 
 
+# The shipped recipe (configs/o2o/<task>_state.json) and the paper's method, for the README's headline.
+RECIPE = "o2o_demo_rl"
+HEADLINE = ((RECIPE, "state"), ("o2o", "state"), ("o2o", "pixels"))
+
+
+def headline_markdown(cells: list[Cell]) -> str:
+    """The README's table: per task, the shipped recipe and the paper's method (state and pixels) beside the
+    paper's own numbers: seeds, end of offline, steps to 90%, final success."""
+    lines = [
+        "| task | method | obs | seeds | end of offline | steps to 90% | final success | budget |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task in TASKS:
+        for method, obs in HEADLINE:
+            cell = next((c for c in cells if c.task == task and c.cell == cell_name(method, obs)), None)
+            if cell is None:
+                continue
+            m = list(cell.metrics().values())
+            start = [x.offline_end_success for x in m if x.offline_end_success is not None]
+            lines.append(
+                f"| {TASK_TITLES[task]} | {method_label(method, obs)} | {obs} | {len(m)} | "
+                f"{summarize(start).percent() if start else '–'} | {summarize([x.steps_to_90 for x in m]).steps()} | "
+                f"{summarize([x.final_success for x in m]).percent()} | {cell.budget / 1000:g}k |"
+            )
+        to_90, _, final = PAPER_TABLE["O2O with GSI"][task]
+        lines.append(
+            f"| {TASK_TITLES[task]} | the paper's O2O (reported) | pixels | – | – | {_paper_steps(to_90)} | "
+            f"{final:.0f} | {PAPER_BUDGET[task] / 1000:g}k |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def stage_lines(cells: list[Cell]) -> list[str]:
+    """Where the multi-stage tasks fail: per cell, the share of evaluation episodes that reached each stage,
+    at the end of the offline phase and at the final evaluation (median over seeds)."""
+    rows = []
+    for cell in sorted(cells, key=_sort_key):
+        seeds = cell.seed_rows()
+        last = [rows_[-1] for rows_ in seeds.values()]
+        names = [k for k in last[0] if k.startswith("stage_") and k != "stage_at_goal"] if last else []
+        if not names or cell.task == "reach":
+            continue
+        first = [next((r for r in rows_ if r["env_step"] == 0), None) for rows_ in seeds.values()]
+
+        rows.append(
+            f"| {TASK_TITLES[cell.task]} | {method_label(cell.method, cell.obs)} (`{cell.method}`) | {cell.obs} | "
+            f"{len(seeds)} | {_stages(first, names)} | {_stages(last, names)} |"
+        )
+    if not rows:
+        return []
+    return [
+        "",
+        "Stages (envs/stages.py): the share of evaluation episodes that reached each stage at some step, % "
+        "(median [min–max] over seeds), at the end of the offline phase and at the last evaluation.",
+        "",
+        "| task | method | obs | seeds | end of offline | last evaluation |",
+        "|---|---|---|---|---|---|",
+        *rows,
+    ]
+
+
+def _stages(evals: list[dict[str, Any] | None], names: list[str]) -> str:
+    evals = [e for e in evals if e is not None]
+    if not evals:
+        return "–"
+    return ", ".join(
+        f"{k.removeprefix('stage_')} {summarize([e.get(k, 0.0) for e in evals]).percent()}" for k in names
+    )
+
+
 def experiment_lines(cells: list[Cell]) -> list[str]:
     """The experiment cells, each task and observation mode beside its default O2O cell (the reference)."""
     _, experiments = split_experiments(cells)
@@ -380,8 +450,9 @@ def aggregate(results: Path) -> dict[str, Any]:
             f"no benchmark cells under {results} (expected <task>/<cell>/seed<k>/eval.jsonl)"
         )
     paper_cells, _ = split_experiments(cells)
-    table = table_markdown(paper_cells) + "\n".join(experiment_lines(cells)) + "\n"
+    table = table_markdown(paper_cells) + "\n".join(experiment_lines(cells) + stage_lines(cells)) + "\n"
     (results / "table.md").write_text(table)
+    (results / "headline.md").write_text(headline_markdown(cells))
     figures = write_figures(cells, results)
     # per seed over its whole log (the tables cut a cell's seeds at their common budget)
     summary = {
@@ -389,4 +460,9 @@ def aggregate(results: Path) -> dict[str, Any]:
         for c in cells
     }
     write_json(results / "cells.json", summary)
-    return {"table": results / "table.md", "figures": figures, "cells": len(cells)}
+    return {
+        "table": results / "table.md",
+        "headline": results / "headline.md",
+        "figures": figures,
+        "cells": len(cells),
+    }

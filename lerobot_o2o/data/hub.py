@@ -6,7 +6,8 @@ model repo as it is, so ``lerobot-eval --policy.path=<repo id>`` and ``from_pret
 
 Both helpers talk to whatever endpoint `huggingface_hub` is configured with (`HF_ENDPOINT`, the token from
 `HF_TOKEN` or `hf auth login`). They check their input first and turn the usual mistakes into one-line
-`ValueError` / `FileNotFoundError` messages that name the problem and the fix, rather than letting LeRobot
+`ConfigError` / `InputNotFoundError` messages (`lerobot_o2o.errors`: a `ValueError` / `FileNotFoundError`)
+that name the problem and the fix, rather than letting LeRobot
 fail later in a confusing way. In particular, LeRobot reads a version-like revision (`1.0`, `v1.0`) as a
 *codebase version*: it looks the string up among the repo's tags, rewrites `1.0` to `v1.0`, and falls back to
 another compatible version tag when the asked one is missing. So `pull_dataset` checks that the revision
@@ -22,6 +23,8 @@ import logging
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from lerobot_o2o.errors import ConfigError, InputNotFoundError
 
 if TYPE_CHECKING:
     from huggingface_hub import GitRefs, HfApi
@@ -52,7 +55,7 @@ def push_dataset(
     _check_repo_id(repo_id)
     root = Path(root).expanduser()
     if not (root / "meta" / "info.json").is_file():
-        raise FileNotFoundError(
+        raise InputNotFoundError(
             f"No LeRobot dataset in {str(root)!r} (no meta/info.json): pass --root=<folder of a recorded "
             "dataset>, e.g. datasets/reach_expert"
         )
@@ -102,7 +105,7 @@ def pull_dataset(
     try:
         refs = api.list_repo_refs(repo_id, repo_type="dataset")
     except RepositoryNotFoundError:
-        raise ValueError(
+        raise ConfigError(
             f"Dataset repo {repo_id!r} not found on the Hub ({api.endpoint}): check the repo id and your token, "
             "or push the dataset first (lerobot-o2o-hub --action=push)"
         ) from None
@@ -110,7 +113,7 @@ def pull_dataset(
     if not api.file_exists(
         repo_id, "meta/info.json", repo_type="dataset", revision=revision or CODEBASE_VERSION
     ):
-        raise ValueError(
+        raise ConfigError(
             f"Dataset repo {repo_id!r} at {revision or CODEBASE_VERSION!r} has no meta/info.json, so it is not a "
             "LeRobot dataset: pass the revision a dataset was pushed to, or push one (lerobot-o2o-hub --action=push)"
         )
@@ -119,7 +122,7 @@ def pull_dataset(
 
 def _check_repo_id(repo_id: str) -> None:
     if not _REPO_ID.fullmatch(repo_id or ""):
-        raise ValueError(
+        raise ConfigError(
             f"Invalid repo id {repo_id!r}: use '<namespace>/<name>', e.g. --repo_id=me/reach_expert"
         )
 
@@ -129,14 +132,14 @@ def _check_not_version_like(branch: str) -> None:
     from lerobot.datasets.utils import is_valid_version
 
     if is_valid_version(branch):
-        raise ValueError(
+        raise ConfigError(
             f"Branch name {branch!r} looks like a version, and LeRobot reads version-like revisions as dataset "
             f"codebase versions (its own tag is {CODEBASE_VERSION!r}): use a name like 'release-1' or 'expert-10ep'"
         )
 
 
 def _check_revision(api: HfApi, repo_id: str, revision: str | None, refs: GitRefs) -> None:
-    """Raises ValueError unless LeRobot will download exactly `revision` (None: its default version tag)."""
+    """Raises ConfigError unless LeRobot will download exactly `revision` (None: its default version tag)."""
     import packaging.version
     from huggingface_hub.errors import RevisionNotFoundError
     from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
@@ -146,7 +149,7 @@ def _check_revision(api: HfApi, repo_id: str, revision: str | None, refs: GitRef
     available = f"branches: {', '.join(branches) or '-'}; tags: {', '.join(tags) or '-'}"
     if revision is None:
         if CODEBASE_VERSION not in tags + branches:
-            raise ValueError(
+            raise ConfigError(
                 f"Dataset repo {repo_id!r} has no {CODEBASE_VERSION!r} tag, LeRobot's default revision "
                 f"({available}): pass --revision=main, or push it with push_dataset, which tags it"
             )
@@ -159,12 +162,12 @@ def _check_revision(api: HfApi, repo_id: str, revision: str | None, refs: GitRef
         except RevisionNotFoundError:
             pass
     if not exists:
-        raise ValueError(
+        raise ConfigError(
             f"Revision {revision!r} not found in dataset repo {repo_id!r} ({available}): "
             "pass one of those or a commit id"
         )
     if is_valid_version(revision) and f"v{packaging.version.parse(revision)}" != revision:
-        raise ValueError(
+        raise ConfigError(
             f"Revision {revision!r} looks like a version, which LeRobot rewrites to the codebase-version tag "
             f"'v{packaging.version.parse(revision)}': pull a branch or tag whose name is not version-like "
             "(e.g. 'release-1'), or the full commit id"
@@ -180,7 +183,7 @@ def push_policy(
     folder = Path(folder).expanduser()
     missing = [name for name in POLICY_FILES if not (folder / name).is_file()]
     if missing:
-        raise FileNotFoundError(
+        raise InputNotFoundError(
             f"{str(folder)!r} is not a saved LeRobot policy (missing {', '.join(missing)}): pass the folder "
             "lerobot-o2o-train wrote (RUN/policy) or one of models/"
         )
@@ -208,19 +211,22 @@ def pull_policy(repo_id: str, *, revision: str | None = None, root: str | Path |
     try:
         api.repo_info(repo_id, revision=revision)
     except RepositoryNotFoundError:
-        raise ValueError(
+        raise ConfigError(
             f"Model repo {repo_id!r} not found on the Hub ({api.endpoint}): check the repo id and your token, "
             "or push the policy first (lerobot-o2o-hub --kind=policy --action=push)"
         ) from None
     except RevisionNotFoundError:
         refs = api.list_repo_refs(repo_id)
         names = [r.name for r in (*refs.branches, *refs.tags)]
-        raise ValueError(
+        raise ConfigError(
             f"Revision {revision!r} not found in model repo {repo_id!r} (refs: {', '.join(names)}): "
             "pass one of those or a commit id"
         ) from None
     if not api.file_exists(repo_id, "config.json", revision=revision):
-        raise ValueError(f"Model repo {repo_id!r} has no config.json: it holds no LeRobot policy")
+        raise ConfigError(
+            f"Model repo {repo_id!r} has no config.json at {revision or 'main'!r}: it holds no LeRobot policy; "
+            "pass the repo a policy was pushed to (lerobot-o2o-hub --kind=policy --action=push)"
+        )
     local = snapshot_download(repo_id, revision=revision, local_dir=None if root is None else Path(root))
     return Path(local)
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from lerobot_o2o.envs import CAMERA_NAMES, TASKS, O2OFetchEnv, check_cameras, check_task
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS, RENDER_FPS
+from lerobot_o2o.errors import ConfigError, O2OError, OutputExistsError
 from lerobot_o2o.utils.io import partial_path, replace_dir
 
 if TYPE_CHECKING:
@@ -60,9 +61,9 @@ class RecordingSpec:
         check_task(self.task)
         self.cameras = list(check_cameras(self.cameras))
         if self.mode not in ("expert", "non_expert"):
-            raise ValueError(f"unknown mode {self.mode!r}: choose expert or non_expert")
+            raise ConfigError(f"unknown mode {self.mode!r}: choose --mode=expert or --mode=non_expert")
         if self.num_episodes < 1:
-            raise ValueError(f"num_episodes={self.num_episodes}: record at least 1 episode")
+            raise ConfigError(f"num_episodes={self.num_episodes}: record at least 1 episode (--num_episodes)")
 
     @property
     def keeps_failures(self) -> bool:
@@ -145,8 +146,9 @@ def _episode_metadata(dataset: LeRobotDataset, extra: dict[str, Any]) -> Iterato
 
 def check_destination(root: Path, overwrite: bool) -> None:
     if root.exists() and not overwrite:
-        raise FileExistsError(
-            f"dataset folder {root} already exists: pass --overwrite=true to replace it, or choose another --root"
+        raise OutputExistsError(
+            f"dataset folder {root} already exists: pass --overwrite=true to replace it, or choose another "
+            "--dataset.root"
         )
 
 
@@ -210,6 +212,10 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
     return LeRobotDataset(repo_id, root=root, video_backend="pyav")  # no videos; skips torchcodec probing
 
 
+class RecordingFailed(O2OError, RuntimeError):
+    """The expert kept fewer episodes than asked within ``max_attempts`` (nothing is written)."""
+
+
 def _record_episodes(spec: RecordingSpec, env: O2OFetchEnv, expert, dataset: LeRobotDataset):
     """Roll out episodes until ``spec.num_episodes`` are kept; returns (kept episodes, attempts)."""
     from tqdm import tqdm
@@ -221,7 +227,7 @@ def _record_episodes(spec: RecordingSpec, env: O2OFetchEnv, expert, dataset: LeR
     with tqdm(total=spec.num_episodes, desc=f"record {spec.task}/{spec.mode}", unit="ep") as bar:
         while len(kept) < spec.num_episodes:
             if attempts >= max_attempts:
-                raise RuntimeError(
+                raise RecordingFailed(
                     f"only {len(kept)}/{spec.num_episodes} successful episodes in {attempts} attempts: "
                     "the expert is failing; check the task or raise --max_attempts"
                 )

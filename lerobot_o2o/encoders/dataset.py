@@ -9,12 +9,13 @@ video features fall back to ``dataset[i]``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from lerobot_o2o.data.load import open_dataset
 from lerobot_o2o.encoders.views import LEROBOT_IMAGE_PREFIX as IMAGE_PREFIX
+from lerobot_o2o.errors import ConfigError
 
 
 @dataclass
@@ -24,7 +25,7 @@ class Frames:
     images: dict[str, torch.Tensor]  # camera -> uint8 (N, 3, H, W)
     episode_index: np.ndarray  # (N,) int
     state: np.ndarray | None  # (N, 10) observation.state (gripper xyz, fingers, their deltas), if present
-    environment_state: np.ndarray | None  # (N, 6) block xyz, goal xyz, if present
+    environment_state: np.ndarray | None  # (N, 6 or 15) block xyz, goal xyz (...), if present
     source: str  # where they came from (for cards and logs)
     action: np.ndarray | None = None  # (N, A) the recorded action at each frame, if present
 
@@ -40,36 +41,19 @@ class Frames:
         return torch.cat([self.images[c] for c in cameras], dim=1)
 
 
-def open_dataset(repo_id: str | None, root: str | Path | None, revision: str | None = None):
-    """A ``LeRobotDataset`` from a local ``root`` and/or a Hub ``repo_id`` (root only: must exist locally)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    if repo_id is None and root is None:
-        raise ValueError("no dataset given: pass --dataset.root=<folder> and/or --dataset.repo_id=<ns/name>")
-    if root is not None:
-        root = Path(root).expanduser()
-        if repo_id is None and not (root / "meta" / "info.json").is_file():
-            raise FileNotFoundError(
-                f"no LeRobot dataset in {str(root)!r} (no meta/info.json): pass the folder of a recorded "
-                "dataset (e.g. datasets/reach_expert), or --dataset.repo_id to download one"
-            )
-    repo_id = repo_id or f"local/{root.name}"
-    return LeRobotDataset(repo_id, root=root, revision=revision, video_backend="pyav")
-
-
 def check_cameras(dataset, cameras: list[str], image_size: int) -> None:
     """One-line errors for a camera the dataset lacks or images of another size than the encoder's."""
     keys = dataset.meta.camera_keys
     missing = [c for c in cameras if f"{IMAGE_PREFIX}{c}" not in keys]
     if missing:
-        raise ValueError(
+        raise ConfigError(
             f"dataset {dataset.repo_id} has no camera(s) {missing}: its camera keys are {keys}; pass "
             f"cameras among them (e.g. --curl.cameras='[global,wrist]')"
         )
     for c in cameras:
         height, width = dataset.meta.features[f"{IMAGE_PREFIX}{c}"]["shape"][:2]
         if (height, width) != (image_size, image_size):
-            raise ValueError(
+            raise ConfigError(
                 f"dataset {dataset.repo_id} camera {c!r}: expected {image_size}x{image_size} images "
                 f"(image_size), found {height}x{width}; pass --curl.image_size={height} or record at {image_size}"
             )

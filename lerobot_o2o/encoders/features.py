@@ -23,6 +23,7 @@ from lerobot_o2o.encoders.checkpoint import load_encoder
 from lerobot_o2o.encoders.config import CurlConfig
 from lerobot_o2o.encoders.model import CameraEncoder, PixelEncoder
 from lerobot_o2o.encoders.views import stack_views
+from lerobot_o2o.errors import ConfigError
 
 
 class FrozenEncoder:
@@ -47,19 +48,21 @@ class FrozenEncoder:
     ) -> FrozenEncoder:
         """Load an encoder folder or Hub model repo.
 
-        ``feature_dim`` / ``cameras``: what the caller expects; a checkpoint that differs is a ValueError
+        ``feature_dim`` / ``cameras``: what the caller expects; a checkpoint that differs is a ConfigError
         (e.g. a policy configured for the three GSI views given an encoder trained without the goal view).
         """
         encoder, config = load_encoder(path_or_repo_id, revision=revision, device=device)
         if feature_dim is not None and feature_dim != config.feature_dim:
-            raise ValueError(
+            raise ConfigError(
                 f"encoder {str(path_or_repo_id)!r} outputs {config.feature_dim}-d features, "
-                f"but {feature_dim}-d were asked for"
+                f"but {feature_dim}-d were asked for: pass an encoder pretrained with "
+                f"--curl.feature_dim={feature_dim}, or ask for {config.feature_dim}"
             )
         if cameras is not None and list(cameras) != config.cameras:
-            raise ValueError(
+            raise ConfigError(
                 f"encoder {str(path_or_repo_id)!r} was trained on cameras {config.cameras}, "
-                f"but cameras {list(cameras)} were asked for"
+                f"but cameras {list(cameras)} were asked for: pass an encoder pretrained on those "
+                f"(lerobot-o2o-pretrain --curl.cameras='[{','.join(cameras)}]'), or inputs with its cameras"
             )
         return cls(encoder, config)
 

@@ -34,6 +34,7 @@ from lerobot_o2o.encoders.augment import random_crop
 from lerobot_o2o.encoders.checkpoint import save_encoder
 from lerobot_o2o.encoders.config import CurlConfig
 from lerobot_o2o.encoders.model import CurlModel
+from lerobot_o2o.errors import ConfigError, OutputExistsError
 from lerobot_o2o.utils.io import partial_path, replace_dir
 
 log = logging.getLogger(__name__)
@@ -106,7 +107,7 @@ def pretrain(
         raise ValueError(f"expected uint8 frames, found {frames.dtype}")
     num_frames = frames.shape[0]
     if num_frames < config.batch_size:
-        raise ValueError(
+        raise ConfigError(
             f"the dataset has {num_frames} frames, fewer than batch_size={config.batch_size}: every frame of a "
             "batch must be distinct (the others are its negatives); lower --curl.batch_size"
         )
@@ -216,7 +217,7 @@ def _auxiliary(
     if weight == 0:
         return None
     if targets is None:
-        raise ValueError(
+        raise ConfigError(
             f"{name}_weight={weight} needs each frame's {name}, and none was given: use a dataset with an "
             f"'{column}' column, or --curl.{name}_weight=0 for plain CURL"
         )
@@ -277,7 +278,7 @@ def write_output(
 
 def check_output_dir(output_dir: Path, overwrite: bool) -> None:
     if output_dir.exists() and not overwrite:
-        raise FileExistsError(
+        raise OutputExistsError(
             f"output folder {output_dir} already exists: pass --overwrite=true to replace it, "
             "or choose another --output_dir"
         )

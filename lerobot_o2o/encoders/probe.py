@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lerobot_o2o.errors import ConfigError
+
 ALPHAS = tuple(10.0 ** np.arange(-3, 5))  # ridge strengths tried (features are standardised, so ~N scale)
 TARGETS = ("gripper_pos", "object_pos", "goal_pos", "finger_width", "goal_from_gripper")
 
@@ -82,7 +84,10 @@ def select_alpha(
     rng = np.random.default_rng(seed)
     n_val = max(1, round(val_fraction * len(unique)))
     if len(unique) < 2:
-        raise ValueError(f"alpha selection needs >= 2 episodes in the fitting set, found {len(unique)}")
+        raise ConfigError(
+            f"alpha selection needs >= 2 episodes in the fitting set, found {len(unique)}: fit the probe on a "
+            "dataset of 2 or more episodes (lerobot-o2o-record --num_episodes)"
+        )
     val = np.isin(episodes, rng.choice(unique, n_val, replace=False))
     scores = {a: r2_score(y[val], RidgeProbe.fit(x[~val], y[~val], a).predict(x[val])) for a in alphas}
     valid = {a: s for a, s in scores.items() if s is not None}

@@ -14,9 +14,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from lerobot_o2o.errors import ConfigError
+
 
 def to_chw_uint8(image: Any, camera: str, image_size: int) -> torch.Tensor:
-    """One camera's images as ``uint8 (..., 3, H, W)``; a one-line ValueError for a wrong shape or size."""
+    """One camera's images as ``uint8 (..., 3, H, W)``; a one-line ValueError for a wrong shape or size
+    (a ConfigError for images of another size than the encoder's: bad input, not a bug)."""
     x = torch.from_numpy(np.ascontiguousarray(image)) if isinstance(image, np.ndarray) else image
     if not isinstance(x, torch.Tensor):
         raise ValueError(
@@ -30,9 +33,10 @@ def to_chw_uint8(image: Any, camera: str, image_size: int) -> torch.Tensor:
         x = x.movedim(-1, -3)
     height, width = x.shape[-2:]
     if (height, width) != (image_size, image_size):
-        raise ValueError(
+        raise ConfigError(
             f"camera {camera!r}: expected {image_size}x{image_size} images (the encoder's image_size), "
-            f"found {height}x{width}"
+            f"found {height}x{width}: render or record at {image_size} px, or use an encoder pretrained on "
+            f"{height}x{width} images"
         )
     if x.dtype == torch.uint8:
         return x
@@ -53,8 +57,9 @@ def stack_views(images: Mapping[str, Any], cameras: Sequence[str], image_size: i
     by_camera = {k.removeprefix(LEROBOT_IMAGE_PREFIX): v for k, v in images.items()}
     missing = [c for c in cameras if c not in by_camera]
     if missing:
-        raise ValueError(
-            f"images lack camera(s) {missing}: the encoder reads {list(cameras)}, got {sorted(images)}"
+        raise ConfigError(
+            f"images lack camera(s) {missing}: the encoder reads {list(cameras)}, got {sorted(images)}; "
+            "give it those cameras, or use an encoder pretrained on the cameras you have"
         )
     views = [to_chw_uint8(by_camera[c], c, image_size) for c in cameras]
     shapes = {c: tuple(v.shape[:-3]) for c, v in zip(cameras, views, strict=True)}

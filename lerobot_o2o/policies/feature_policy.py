@@ -27,6 +27,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
 from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
+from lerobot_o2o.errors import ConfigError
 
 if TYPE_CHECKING:
     from lerobot_o2o.rl.buffer import Batch
@@ -124,44 +125,46 @@ class FeaturePolicyConfig(PreTrainedConfig):
     def __post_init__(self):
         super().__post_init__()
         if self.frozen_conv_layers < 0:
-            raise ValueError(f"frozen_conv_layers={self.frozen_conv_layers} must be >= 0")
+            raise ConfigError(f"frozen_conv_layers={self.frozen_conv_layers} must be >= 0")
         if not 0.0 <= self.encoder_tau <= 1.0:
-            raise ValueError(f"encoder_tau={self.encoder_tau} must be in [0, 1]")
+            raise ConfigError(f"encoder_tau={self.encoder_tau} must be in [0, 1]")
         if self.privileged_critic and not self.uses_pixels:
-            raise ValueError(
+            raise ConfigError(
                 "privileged_critic is for pixel policies (the state mode's actor reads environment_state "
                 "already): set encoder_path or drop privileged_critic"
             )
         if self.privileged_critic and self.privileged_environment_state:
-            raise ValueError(
+            raise ConfigError(
                 "privileged_critic and privileged_environment_state both set: the first keeps the true "
                 "state from the actor, the second gives it to the actor too; choose one"
             )
         if self.achieved_goal not in ACHIEVED_GOALS:
-            raise ValueError(f"achieved_goal={self.achieved_goal!r}: choose one of {list(ACHIEVED_GOALS)}")
+            raise ConfigError(f"achieved_goal={self.achieved_goal!r}: choose one of {list(ACHIEVED_GOALS)}")
         if self.state_std_floor < 0 or self.state_clip < 0:
-            raise ValueError(
+            raise ConfigError(
                 f"state_std_floor={self.state_std_floor}, state_clip={self.state_clip}: use values >= 0"
             )
 
     def validate_features(self) -> None:
         if self.action_feature is None or tuple(self.action_feature.shape) != (4,):
             found = None if self.action_feature is None else tuple(self.action_feature.shape)
-            raise ValueError(
-                f"{self.type} expects a (4,) 'action' feature [dx, dy, dz, gripper], found {found}"
+            raise ConfigError(
+                f"{self.type} expects a (4,) 'action' feature [dx, dy, dz, gripper], found {found}: use a Fetch "
+                "dataset (lerobot-o2o-record) or env, whose actions are 4-d"
             )
         if self.uses_pixels:
             if not self.image_features:
-                raise ValueError(
+                raise ConfigError(
                     "encoder_path is set but the inputs have no image features: pass a dataset/env with "
                     "observation.images.<camera>, or unset encoder_path for the state mode"
                 )
         elif not any(k in self.input_features for k in STATE_KEYS):
-            raise ValueError(
-                f"state mode needs one of {list(STATE_KEYS)} among the inputs, found {list(self.input_features)}"
+            raise ConfigError(
+                f"state mode needs one of {list(STATE_KEYS)} among the inputs, found {list(self.input_features)}: "
+                "use a dataset/env with those, or set encoder_path for the pixel mode"
             )
         if self.relative_positions and not set(STATE_KEYS) <= set(self.state_keys):
-            raise ValueError(
+            raise ConfigError(
                 f"relative_positions needs both {list(STATE_KEYS)} among the policy's state inputs (the "
                 f"state mode, or privileged state), it reads {self.state_keys}: set relative_positions=false"
             )
@@ -215,7 +218,7 @@ class StateInput(nn.Module):
         super().__init__()
         self.clip = config.state_clip
         widths = [config.input_features[k].shape[0] for k in config.state_keys]
-        self.offsets = dict(zip(config.state_keys, np.cumsum([0, *widths[:-1]]).tolist(), strict=True))
+        self.offsets = dict(zip(config.state_keys, np.cumsum([0, *widths])[:-1].tolist(), strict=True))
         self.raw_dim = int(sum(widths))
         self.actor_raw_dim = int(sum(config.input_features[k].shape[0] for k in config.actor_state_keys))
         # (a, b) column pairs: a relative position is raw[a] - raw[b]
@@ -268,7 +271,7 @@ class StateInput(nn.Module):
 
 def _stat(stats: dict[str, dict[str, Any]], key: str, name: str) -> Tensor:
     if key not in stats or name not in stats[key]:
-        raise ValueError(f"the dataset statistics have no {name} of {key}: recompute the dataset's stats")
+        raise ConfigError(f"the dataset statistics have no {name} of {key}: recompute the dataset's stats")
     return torch.as_tensor(np.asarray(stats[key][name], dtype=np.float32)).reshape(-1)
 
 
@@ -353,19 +356,20 @@ class FeaturePolicy(PreTrainedPolicy):
         else:  # reloaded: the architecture from the config, the weights from the policy's own checkpoint
             curl = CurlConfig(**self.config.encoder_config)
             if list(curl.cameras) != cameras:
-                raise ValueError(
-                    f"the policy's encoder reads cameras {curl.cameras}, its inputs have {cameras}"
+                raise ConfigError(
+                    f"the policy's encoder reads cameras {curl.cameras}, its inputs have {cameras}: give it "
+                    f"inputs with those cameras (e.g. --env.cameras='[{','.join(curl.cameras)}]')"
                 )
             encoder = CameraEncoder(curl).requires_grad_(False)
         if self.config.finetune_encoder:
             frozen_layers = self.config.frozen_conv_layers
             if frozen_layers > encoder.config.num_layers:
-                raise ValueError(
+                raise ConfigError(
                     f"frozen_conv_layers={frozen_layers}, but the encoder has {encoder.config.num_layers} "
                     f"conv layers: use 0..{encoder.config.num_layers}"
                 )
             if frozen_layers and (encoder.config.image_size - encoder.config.crop_size) % 2:
-                raise ValueError(
+                raise ConfigError(
                     f"frozen_conv_layers needs an even image_size - crop_size (the stored maps are cropped "
                     f"in 2-px steps), the encoder has {encoder.config.image_size} -> {encoder.config.crop_size}"
                 )

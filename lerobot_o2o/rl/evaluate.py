@@ -4,6 +4,7 @@ stages each episode reached on the way (``lerobot_o2o.envs.stages``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -108,3 +109,36 @@ def stack_observations(observations: list[dict[str, Any]]) -> dict[str, Any]:
     if isinstance(first, dict):
         return {k: stack_observations([o[k] for o in observations]) for k in first}
     return np.stack(observations)
+
+
+def run_lerobot_eval(
+    policy_path: Path | str,
+    task: str,
+    output_dir: Path | str,
+    episodes: int,
+    seed: int = 0,
+    extra_args: tuple[str, ...] = (),
+) -> dict[str, Any]:
+    """LeRobot's own ``lerobot-eval`` on a saved policy, in a subprocess (CPU, one env at a time); returns
+    the ``overall`` metrics of the ``eval_info.json`` it writes into ``output_dir`` (``pc_success`` counts
+    success at any step of an episode). ``extra_args``: e.g. ``("--env.obs_type=state",)``."""
+    import json
+    import subprocess
+    import sys
+
+    cmd = [
+        str(Path(sys.executable).parent / "lerobot-eval"),
+        f"--policy.path={policy_path}",
+        "--env.type=o2o_fetch",
+        f"--env.task={task}",
+        *extra_args,
+        f"--eval.n_episodes={episodes}",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--seed={seed}",
+        f"--output_dir={output_dir}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"lerobot-eval failed ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
+    return json.loads((Path(output_dir) / "eval_info.json").read_text())["overall"]

@@ -34,6 +34,7 @@ import torch
 from lerobot.configs import PreTrainedConfig
 
 from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
+from lerobot_o2o.errors import ConfigError, InputNotFoundError, OutputExistsError
 from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.rl.buffer import Hindsight, ReplayBuffer
@@ -112,6 +113,25 @@ class TrainConfig:
 
         check_task(self.task)
         self.policy.push_to_hub = False  # pushing is explicit (lerobot-o2o-hub / push_to_hub on the policy)
+        at_least = {
+            "online_steps": 0,
+            "batch_size": 1,
+            "num_crops": 1,
+            "critic_warmup_steps": 0,
+            "updates_per_step": 1,
+            "checkpoint_every": 1,
+            "log_every": 1,
+            "torch_threads": 1,
+            "eval.every": 1,
+            "eval.episodes": 1,
+        }
+        for name, low in at_least.items():
+            section, _, leaf = name.rpartition(".")
+            value = getattr(getattr(self, section) if section else self, leaf)
+            if value < low:
+                raise ValueError(f"--{name}={value}: use {low} or more")
+        if self.demo_ratio is not None and not 0.0 <= self.demo_ratio <= 1.0:
+            raise ValueError(f"--demo_ratio={self.demo_ratio}: a fraction in [0, 1], or null (uniform)")
 
 
 def _seed_everything(seed: int) -> None:
@@ -150,11 +170,60 @@ def write_eval_log(out: Path, rows: list[dict[str, Any]]) -> None:
         writer.writerows(scalar)
 
 
+def check_dataset_task(dataset, task: str) -> None:
+    """One-line errors before any work for a dataset that cannot train ``task``: no rewards, or recorded for
+    another task (its task string is another task's, or lerobot-o2o-record's note says so)."""
+    from lerobot_o2o.data.record import RECORDING_INFO
+    from lerobot_o2o.envs import TASKS
+
+    if "next.reward" not in dataset.meta.features:
+        raise ConfigError(
+            f"dataset {dataset.repo_id!r} has no 'next.reward' feature (found {sorted(dataset.meta.features)}): "
+            "RL needs the reward after each action; record it with lerobot-o2o-record or add the column"
+        )
+    recorded = None
+    note = Path(dataset.root) / RECORDING_INFO
+    if note.is_file():
+        recorded = json.loads(note.read_text()).get("spec", {}).get("task")
+    else:
+        strings = set(dataset.meta.tasks.index) if dataset.meta.tasks is not None else set()
+        recorded = next((name for name, spec in TASKS.items() if spec.description in strings), None)
+    if recorded is not None and recorded != task:
+        raise ConfigError(
+            f"dataset {dataset.repo_id!r} ({dataset.root}) was recorded for {recorded!r}, the config trains "
+            f"{task!r}: pass --task={recorded}, or a {task} dataset with --dataset.root"
+        )
+
+
+def check_env_shapes(dataset, task: str, state_keys: list[str]) -> None:
+    """The dataset's low-dimensional features have the shapes the task's env gives (a Push dataset on Reach,
+    or another robot's data, fails here rather than after minutes of training)."""
+    from lerobot_o2o.envs import TASKS
+
+    expected = {
+        "observation.state": 10,
+        "observation.environment_state": len(TASKS[task].environment_state_names),
+    }
+    for key in state_keys:
+        found = tuple(dataset.meta.features[key]["shape"])
+        if found != (expected[key],):
+            raise ConfigError(
+                f"dataset {dataset.repo_id!r}: {key} has shape {found}, the {task} env gives ({expected[key]},) "
+                f"(names: {dataset.meta.features[key].get('names')}): pass a {task} dataset, or --task of the "
+                "dataset's task"
+            )
+    action = tuple(dataset.meta.features.get("action", {}).get("shape", ()))
+    if action != (4,):
+        raise ConfigError(
+            f"dataset {dataset.repo_id!r}: action has shape {action}, Fetch's is (4,) [dx, dy, dz, gripper]"
+        )
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig):
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
         from lerobot.utils.feature_utils import dataset_to_policy_features
 
+        from lerobot_o2o.data.load import open_dataset
         from lerobot_o2o.policies import make_pre_post_processors, policy_class
         from lerobot_o2o.rl.observations import Featurizer
 
@@ -164,23 +233,18 @@ class Trainer:
         torch.set_num_threads(cfg.torch_threads)
         self.rng = np.random.default_rng(cfg.seed)
 
-        self.dataset = LeRobotDataset(
-            cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision, video_backend="pyav"
-        )
-        if "next.reward" not in self.dataset.meta.features:
-            raise ValueError(
-                f"dataset {cfg.dataset.repo_id!r} has no 'next.reward' feature (found "
-                f"{sorted(self.dataset.meta.features)}): RL needs rewards; record it with lerobot-o2o-record"
-            )
+        self.dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
+        check_dataset_task(self.dataset, cfg.task)
         pcfg = cfg.policy
         features = dataset_to_policy_features(self.dataset.meta.features)
         if pcfg.uses_pixels:
             keep = [f"observation.images.{c}" for c in self._encoder_cameras(pcfg)]
             missing = [k for k in keep if k not in features]
             if missing:
-                raise ValueError(
+                raise ConfigError(
                     f"the encoder reads {missing}, which dataset {cfg.dataset.repo_id!r} does not have "
-                    f"(it has {sorted(k for k in features if k.startswith('observation.images.'))})"
+                    f"(it has {sorted(k for k in features if k.startswith('observation.images.'))}): pass "
+                    "an encoder pretrained on this dataset's cameras (lerobot-o2o-pretrain)"
                 )
             keep += ["observation.state"] if pcfg.use_agent_pos else []
             if pcfg.reads_environment_state:
@@ -188,13 +252,20 @@ class Trainer:
                     field_name = (
                         "privileged_critic" if pcfg.privileged_critic else "privileged_environment_state"
                     )
-                    raise ValueError(
+                    raise ConfigError(
                         f"{field_name} needs observation.environment_state, which dataset "
                         f"{cfg.dataset.repo_id!r} does not have (lerobot-o2o-record stores it)"
                     )
                 keep.append("observation.environment_state")
         else:
             keep = [k for k in STATE_KEYS if k in features]
+            if not keep:
+                raise ConfigError(
+                    f"dataset {cfg.dataset.repo_id!r} has none of {list(STATE_KEYS)}, which the state mode "
+                    f"reads (its features: {sorted(features)}): record them, or train from pixels with "
+                    "--policy.encoder_path"
+                )
+        check_env_shapes(self.dataset, cfg.task, [k for k in keep if k in STATE_KEYS])
         pcfg.input_features = {k: features[k] for k in keep}
         pcfg.output_features = {"action": features["action"]}
         cls = policy_class(pcfg)
@@ -485,7 +556,7 @@ class Trainer:
         changed = sorted(diff)
         if branching:
             if self.cfg.online_steps <= state["env_steps"]:
-                raise ValueError(
+                raise ConfigError(
                     f"--branch_from {ckpt} is at online step {state['env_steps']}: pass --online_steps above it "
                     f"(got {self.cfg.online_steps})"
                 )
@@ -495,7 +566,7 @@ class Trainer:
             changed = []
         if self.cfg.extend and "online_steps" in changed:
             if self.cfg.online_steps <= state["env_steps"]:
-                raise ValueError(
+                raise ConfigError(
                     f"--extend grows the budget: {self.out} has run {state['env_steps']} online steps "
                     f"already, so pass --online_steps above that (got {self.cfg.online_steps})"
                 )
@@ -504,7 +575,7 @@ class Trainer:
                 "extending %s: %d -> %d online steps", self.out, saved["online_steps"], self.cfg.online_steps
             )
         if changed:
-            raise ValueError(
+            raise ConfigError(
                 f"cannot resume {self.out}: the config changed ({', '.join(changed)}); "
                 "resume with the same config, or start a new --output_dir"
             )
@@ -513,7 +584,7 @@ class Trainer:
         try:
             self.policy.load_state_dict(load_file(ckpt / "policy" / "model.safetensors"))
         except RuntimeError as err:  # only reachable when branching: a resume refuses any change earlier
-            raise ValueError(
+            raise ConfigError(
                 f"the weights in {ckpt} do not fit this config (changed: {', '.join(sorted(diff))}): a branch "
                 f"may change training settings, not the networks' shapes or inputs. {str(err)[:300]}"
             ) from err
@@ -527,7 +598,7 @@ class Trainer:
         self.env_steps = state["env_steps"]
         self.eval_rows = state["eval_rows"]
         _set_rng_state(self.rng, state["rng"])
-        if "episode" not in state:  # written before checkpoints kept the episode in progress
+        if "episode" not in state and state["env_steps"] > 0:  # older: no episode in progress kept
             log.warning(
                 "%s predates checkpoints of the online episode in progress: the run goes on with a new "
                 "episode, so it is not the uninterrupted run from here on",
@@ -540,10 +611,14 @@ class Trainer:
         return diff
 
     def save_final(self) -> Path:
+        from lerobot_o2o.rl.model_card import model_card
+
         final = self.out / "policy"
         tmp = partial_path(final)
         shutil.rmtree(tmp, ignore_errors=True)
         self._save_policy(tmp)
+        card = model_card(resolved_config(self.cfg), self.eval_rows, provenance())
+        (tmp / "README.md").write_text(card)
         replace_dir(tmp, final)
         return final
 
@@ -602,7 +677,7 @@ def _checkpoint_dir(path: Path) -> Path:
     for ckpt in (path, path / "checkpoint"):
         if (ckpt / "trainer_state.pt").is_file():
             return ckpt
-    raise FileNotFoundError(f"--branch_from {path}: no trainer_state.pt there or in its checkpoint/ folder")
+    raise InputNotFoundError(f"--branch_from {path}: no trainer_state.pt there or in its checkpoint/ folder")
 
 
 def _record_provenance(path: Path, env_step: int) -> None:
@@ -616,28 +691,30 @@ def train(cfg: TrainConfig) -> Path:
     out = Path(cfg.output_dir)
     cfg.resume = cfg.resume or cfg.extend
     if out.exists() and any(out.iterdir()) and not cfg.resume:
-        raise FileExistsError(
+        raise OutputExistsError(
             f"output_dir {out} already exists: pass --resume=true to continue it, or a new --output_dir"
         )
     if cfg.resume and not (out / "checkpoint" / "trainer_state.pt").exists():
-        raise FileNotFoundError(
+        raise InputNotFoundError(
             f"nothing to resume in {out} (no checkpoint/): drop --resume to start a new run"
         )
     source = None if cfg.resume or not cfg.branch_from else _checkpoint_dir(Path(cfg.branch_from))
     if source is not None and cfg.init_from:
-        raise ValueError(
+        raise ConfigError(
             "pass --branch_from or --init_from, not both: a branch takes the source run's policy"
         )
-    out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(cfg)
+    branch = None
     if cfg.resume:
         trainer.load_checkpoint()
     elif source is not None:
         changes = trainer.load_checkpoint(source)
         branch = {"from": str(source), "env_step": trainer.env_steps, "update": trainer.t, "changed": changes}
-        write_json(out / "branch.json", branch)
     else:
         trainer.load_demos()
+    out.mkdir(parents=True, exist_ok=True)  # only now that every check passed: nothing half-made is left
+    if branch is not None:
+        write_json(out / "branch.json", branch)
     # after the checks above: a refused resume or branch leaves the run's config as it was
     write_json(out / "train_config.json", resolved_config(cfg))
     _record_provenance(out / "provenance.json", trainer.env_steps)

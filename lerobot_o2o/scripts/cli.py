@@ -11,8 +11,11 @@ from draccus.argparsing import ArgumentParser
 from draccus.help_formatter import SimpleHelpFormatter
 from draccus.utils import ParsingError
 
-# Errors that mean "bad input": shown as one line naming the problem and the fix, exit status 2.
-USER_ERRORS = (ValueError, FileExistsError, FileNotFoundError, KeyError, RuntimeError)
+from lerobot_o2o.errors import O2OError
+
+# Errors that mean "bad input": shown as one line naming the problem and the fix, exit status 2. Any other
+# exception is a bug and keeps its traceback.
+USER_ERRORS = (O2OError,)
 
 
 def run_cli[T](
@@ -34,8 +37,7 @@ def run_cli[T](
 
 
 def _fail(prog: str, error: BaseException) -> None:
-    message = error.args[0] if isinstance(error, KeyError) and error.args else str(error)
-    print(f"{prog}: error: {message}", file=sys.stderr)
+    print(f"{prog}: error: {error}", file=sys.stderr)
     sys.exit(2)
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.scripts.cli import run_cli
 
 ACTIONS = ("push", "pull")
@@ -40,18 +41,18 @@ class HubConfig:
 
     def __post_init__(self):
         if self.action not in ACTIONS:
-            raise ValueError(f"--action must be one of {', '.join(ACTIONS)}, got {self.action!r}")
+            raise ConfigError(f"--action must be one of {', '.join(ACTIONS)}, got {self.action!r}")
         if self.kind not in KINDS:
-            raise ValueError(f"--kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+            raise ConfigError(f"--kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if not self.repo_id:
-            raise ValueError("--repo_id is required, e.g. --repo_id=me/reach_expert")
+            raise ConfigError("--repo_id is required, e.g. --repo_id=me/reach_expert")
         if self.action == "push" and self.root is None:
             example = "datasets/reach_expert" if self.kind == "dataset" else "models/reach_state"
-            raise ValueError(f"push needs the {self.kind} folder: pass --root, e.g. --root={example}")
+            raise ConfigError(f"push needs the {self.kind} folder: pass --root, e.g. --root={example}")
         if self.action == "push" and self.revision is not None:
-            raise ValueError("--revision is for pull; to push to a branch other than main pass --branch")
+            raise ConfigError("--revision is for pull; to push to a branch other than main pass --branch")
         if self.action == "pull" and self.branch is not None:
-            raise ValueError("--branch is for push; to pull a branch pass --revision=<branch>")
+            raise ConfigError("--branch is for push; to pull a branch pass --revision=<branch>")
 
 
 def run(cfg: HubConfig) -> None:

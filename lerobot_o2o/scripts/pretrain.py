@@ -17,11 +17,13 @@ images of another size, image_size < crop_size, an existing output folder) stops
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_o2o.encoders.config import CurlConfig
 from lerobot_o2o.envs import CAMERA_NAMES
+from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.scripts.cli import run_cli
 
 
@@ -46,14 +48,19 @@ class PretrainConfig:
 
     def __post_init__(self):
         if self.dataset.repo_id is None and self.dataset.root is None:
-            raise ValueError(
+            raise ConfigError(
                 "no dataset given: pass --dataset.root=<folder> (e.g. datasets/reach_expert) "
                 "and/or --dataset.repo_id=<ns/name>"
             )
         if self.push_to_hub and not self.repo_id:
-            raise ValueError("--push_to_hub=true needs the model repo: pass --repo_id=<namespace>/<name>")
+            raise ConfigError("--push_to_hub=true needs the model repo: pass --repo_id=<namespace>/<name>")
+        if self.push_to_hub and not re.fullmatch(r"[\w.-]+/[\w.-]+", self.repo_id):
+            # checked now, not after the training it would otherwise follow
+            raise ConfigError(
+                f"invalid --repo_id={self.repo_id!r}: use '<namespace>/<name>', e.g. me/curl_reach"
+            )
         if self.log_every < 1:
-            raise ValueError(f"log_every={self.log_every} must be >= 1")
+            raise ConfigError(f"log_every={self.log_every}: pass --log_every=1 or more")
         if self.output_dir is None:
             name = Path(self.dataset.root).name if self.dataset.root else self.dataset.repo_id.split("/")[-1]
             if self.curl.cameras != list(CAMERA_NAMES):
@@ -64,7 +71,8 @@ class PretrainConfig:
 def run(cfg: PretrainConfig) -> Path:
     import torch
 
-    from lerobot_o2o.encoders.dataset import load_frames, open_dataset
+    from lerobot_o2o.data.load import open_dataset
+    from lerobot_o2o.encoders.dataset import load_frames
     from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
 
     check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything

@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_o2o.errors import O2OError, OutputExistsError
 from lerobot_o2o.scripts.cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -55,7 +54,7 @@ def run(cfg: QuickstartConfig) -> None:
     out = Path(cfg.output_dir)
     if out.exists() and any(out.iterdir()):
         if not cfg.overwrite:
-            raise FileExistsError(
+            raise OutputExistsError(
                 f"{out} already exists: pass --overwrite=true to replace it, or another --output_dir"
             )
         shutil.rmtree(out)
@@ -68,7 +67,17 @@ def run(cfg: QuickstartConfig) -> None:
     )
 
     print(f"[2/{steps}] lerobot-eval on the trained policy ({cfg.eval_episodes} episodes)", flush=True)
-    success = lerobot_eval(state_run / "policy", cfg, out / "state_lerobot_eval", "state")
+    from lerobot_o2o.rl.evaluate import run_lerobot_eval
+
+    overall = run_lerobot_eval(
+        state_run / "policy",
+        cfg.task,
+        out / "state_lerobot_eval",
+        cfg.eval_episodes,
+        cfg.seed,
+        ("--env.obs_type=state",),
+    )
+    success = float(overall["pc_success"])
 
     pixel_run = encoder = None
     if cfg.pixels:
@@ -105,8 +114,8 @@ def run(cfg: QuickstartConfig) -> None:
         )
 
 
-class QuickstartFailed(RuntimeError):
-    """The main job ran but its policy does not work."""
+class QuickstartFailed(O2OError):
+    """The main job ran, but its policy does not work."""
 
 
 def _curve(rows: list[dict]) -> str:
@@ -144,27 +153,6 @@ def _pretrain(cfg: QuickstartConfig, out: Path) -> Path:
     )
     pcfg.curl.updates, pcfg.curl.seed = cfg.pixel_pretrain_updates, cfg.seed
     return pretrain_cli.run(pcfg)
-
-
-def lerobot_eval(policy: Path, cfg: QuickstartConfig, out: Path, obs_type: str) -> float:
-    """Run LeRobot's ``lerobot-eval`` on a saved policy; returns its success rate (%) from ``eval_info.json``."""
-    cmd = [
-        str(Path(sys.executable).parent / "lerobot-eval"),
-        f"--policy.path={policy}",
-        "--env.type=o2o_fetch",
-        f"--env.task={cfg.task}",
-        f"--env.obs_type={obs_type}",
-        f"--eval.n_episodes={cfg.eval_episodes}",
-        "--eval.batch_size=1",
-        "--policy.device=cpu",
-        f"--seed={cfg.seed}",
-        f"--output_dir={out}",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"lerobot-eval failed:\n{proc.stderr[-3000:]}")
-    info = json.loads((out / "eval_info.json").read_text())
-    return float(info["overall"]["pc_success"])
 
 
 def main(args: list[str] | None = None) -> None:

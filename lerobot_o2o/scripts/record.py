@@ -12,10 +12,12 @@ with one line naming the problem and the fix, before anything is written.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_o2o.envs import CAMERA_NAMES, check_cameras, check_task
+from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.scripts.cli import run_cli
 
 CROP_SIZE = 84  # the CURL / FERM random-crop size the recorded images are meant for
@@ -47,13 +49,18 @@ class RecordConfig:
         check_task(self.task)
         self.cameras = list(check_cameras(self.cameras))
         if self.image_size < CROP_SIZE:
-            raise ValueError(
+            raise ConfigError(
                 f"image_size={self.image_size} is below the encoder's {CROP_SIZE} px random crop: "
                 f"use --image_size >= {CROP_SIZE} (default 100)"
             )
         name = f"{self.task}_{self.mode}"
         self.dataset.repo_id = self.dataset.repo_id or f"lerobot_o2o/{name}"
         self.dataset.root = self.dataset.root or str(Path("datasets") / name)
+        if self.dataset.push_to_hub and not re.fullmatch(r"[\w.-]+/[\w.-]+", self.dataset.repo_id):
+            # checked now, not after the recording it would otherwise follow
+            raise ConfigError(
+                f"invalid --dataset.repo_id={self.dataset.repo_id!r}: use '<namespace>/<name>', e.g. me/reach_expert"
+            )
 
 
 def run(cfg: RecordConfig):

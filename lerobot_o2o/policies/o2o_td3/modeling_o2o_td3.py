@@ -28,6 +28,7 @@ import torch
 from torch import Tensor, nn
 from torch.func import functional_call
 
+from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, mlp
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 
@@ -42,7 +43,7 @@ class O2OTD3Policy(FeaturePolicy):
     def __init__(self, config: O2OTD3Config, dataset_stats: Any = None, **kwargs: Any):
         super().__init__(config, dataset_stats)
         if config.her_ratio and "observation.environment_state" not in config.actor_state_keys:
-            raise ValueError(
+            raise ConfigError(
                 "her_ratio relabels the goal, which must be a vector input of the actor "
                 "(observation.environment_state, the state mode): set her_ratio=0 for pixel policies"
             )

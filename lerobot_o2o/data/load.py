@@ -1,0 +1,50 @@
+"""Opening a LeRobot dataset for training, with one-line errors for the usual mistakes.
+
+A local ``root`` that holds no dataset is reported as such, never fetched from the Hub in its place (pass
+no root to download ``repo_id`` into LeRobot's cache), and a file that cannot be read is named before
+LeRobot's loader fails on it with a long traceback.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from lerobot_o2o.errors import ConfigError, InputNotFoundError
+
+
+def open_dataset(repo_id: str | None, root: str | Path | None, revision: str | None = None):
+    """A ``LeRobotDataset`` from a local ``root`` (which must hold one) or, with no root, the Hub."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    if repo_id is None and root is None:
+        raise ConfigError("no dataset given: pass --dataset.root=<folder> and/or --dataset.repo_id=<ns/name>")
+    if root is not None:
+        root = Path(root).expanduser()
+        check_local_dataset(root)
+    return LeRobotDataset(repo_id or f"local/{root.name}", root=root, revision=revision, video_backend="pyav")
+
+
+def check_local_dataset(root: Path) -> None:
+    """One-line errors for a folder that is not a readable LeRobot dataset (no network, reads no frames)."""
+    info = root / "meta" / "info.json"
+    if not info.is_file():
+        what = "does not exist" if not root.exists() else "holds no LeRobot dataset (no meta/info.json)"
+        raise InputNotFoundError(
+            f"dataset folder {str(root)!r} {what}: pass the folder of a recorded dataset with --dataset.root "
+            "(e.g. datasets/reach_expert), or --dataset.root=null to download --dataset.repo_id from the Hub"
+        )
+    try:
+        json.loads(info.read_text())
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"{info} is not valid JSON ({err}): re-record or re-download the dataset") from None
+    import pyarrow.parquet as pq
+
+    for path in sorted((root / "data").rglob("*.parquet")) + sorted((root / "meta").rglob("*.parquet")):
+        try:
+            pq.read_metadata(path)
+        except Exception as err:  # pyarrow raises several types for a damaged file
+            raise ConfigError(
+                f"{path} is not a readable parquet file ({type(err).__name__}: {err}): the dataset is damaged; "
+                "re-record it (lerobot-o2o-record) or download it again"
+            ) from None

@@ -1,0 +1,87 @@
+"""The model card (``README.md``) saved with every trained policy: what it is, how it was trained, how it
+scored, and how to evaluate it — what a reader of ``models/`` or the Hub sees first."""
+
+from __future__ import annotations
+
+from typing import Any
+
+STAGES_HELP = "the share of evaluation episodes that reached each stage at some step; docs/method.md"
+
+
+def model_card(config: dict[str, Any], rows: list[dict[str, Any]], provenance: dict[str, Any]) -> str:
+    """Markdown with Hub front matter from the run's resolved config, its eval rows and its provenance."""
+    policy, task = config["policy"], config["task"]
+    obs = "pixels" if policy.get("encoder_path") else "state"
+    last = rows[-1] if rows else {}
+    offline = next((r for r in rows if r["env_step"] == 0), None)
+    stages = {k.removeprefix("stage_"): v for k, v in last.items() if k.startswith("stage_")}
+    env_flags = f"--env.type=o2o_fetch --env.task={task}" + (
+        " --env.obs_type=state" if obs == "state" else ""
+    )
+    techniques = [
+        name
+        for name, on in (
+            ("hindsight goals (HER)", policy.get("her_ratio")),
+            ("the better of the RL and the end-of-offline actor (IBRL)", policy.get("best_of_actors")),
+            ("a Q-filtered BC term", policy.get("bc_q_filter")),
+            (f"{policy.get('num_critics', 2)} LayerNorm critics", policy.get("critic_layer_norm")),
+            ("relative block and goal positions", policy.get("relative_positions")),
+        )
+        if on
+    ]
+    lines = [
+        "---",
+        "library_name: lerobot",
+        "tags: [lerobot, robotics, reinforcement-learning, offline-to-online, fetch, " + policy["type"] + "]",
+        "---",
+        "",
+        f"# {policy['type']} on Fetch {task} ({obs})",
+        "",
+        f"A LeRobot policy trained by `lerobot-o2o-train` on the {task} task from {obs} observations: "
+        f"{policy.get('offline_steps')} offline updates on the demos of `{config['dataset'].get('repo_id')}`, "
+        f"then {last.get('env_step', 0)} online env steps"
+        + (f" with {', '.join(techniques)}" if techniques else "")
+        + ".",
+        "",
+        "## Evaluation",
+        "",
+        f"Deterministic episodes on reset seeds {config['eval']['seed']}+, success at the final step:",
+        "",
+        "| when | episodes | success | success at any step |",
+        "|---|---|---|---|",
+    ]
+    if offline is not None:
+        lines.append(
+            f"| end of the offline phase | {offline['episodes']} | {offline['success']:.0%} | "
+            f"{offline['success_any']:.0%} |"
+        )
+    if last:
+        lines.append(
+            f"| after {last['env_step']} online env steps (this policy) | {last['episodes']} | "
+            f"{last['success']:.0%} | {last['success_any']:.0%} |"
+        )
+    if stages:
+        lines += ["", f"Stages of this policy's episodes ({STAGES_HELP}): "]
+        lines[-1] += ", ".join(f"{name} {value:.0%}" for name, value in stages.items()) + "."
+    lines += [
+        "",
+        "Evaluate it with LeRobot:",
+        "",
+        "```bash",
+        f"lerobot-eval --policy.path=<this folder or repo> {env_flags} --eval.n_episodes=20 "
+        "--eval.batch_size=1 --policy.device=cpu",
+        "```",
+        "",
+        "## Training",
+        "",
+        f"Seed {config['seed']}; the full resolved config is `train_config.json` beside the run's results. "
+        + (
+            f"Package {provenance.get('package_version')}, commit `{provenance.get('git_commit')}`"
+            + (" (with uncommitted changes)" if provenance.get("git_dirty") else "")
+            + "."
+            if provenance.get("git_commit")
+            else "The code's commit was not recorded with this run."
+        ),
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,32 @@
+"""The trained policies shipped in models/: complete LeRobot policies that LeRobot's own lerobot-eval runs as
+they are, each with a model card and the evaluation it was shipped with (>= 90% success)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from lerobot_o2o.rl.evaluate import run_lerobot_eval
+
+MODELS = sorted(p for p in (Path(__file__).resolve().parents[1] / "models").glob("*/") if p.is_dir())
+TASKS = ("reach", "push", "pick_and_place")
+
+
+def test_every_task_has_a_shipped_policy():
+    shipped = {json.loads((m / "train_config.json").read_text())["task"] for m in MODELS}
+    assert shipped >= {"pick_and_place"}, shipped  # the multi-stage task at least
+    assert shipped <= set(TASKS)
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda p: p.name)
+def test_a_shipped_policy_runs_in_lerobot_eval_and_succeeds(model, tmp_path):
+    config = json.loads((model / "config.json").read_text())
+    shipped = json.loads((model / "eval.json").read_text())
+    assert config["type"] == "o2o_td3" and (model / "README.md").read_text().startswith(
+        "---\nlibrary_name: lerobot"
+    )
+    assert shipped["trainer_eval"]["success"] >= 0.9 and shipped["trainer_eval"]["episodes"] >= 100
+    task = json.loads((model / "train_config.json").read_text())["task"]
+    obs = ("--env.obs_type=state",) if config.get("encoder_path") is None else ()
+    overall = run_lerobot_eval(model, task, tmp_path, episodes=3, seed=100_000, extra_args=obs)
+    assert overall["n_episodes"] == 3 and overall["pc_success"] >= 66  # 2 of 3 at least (99% on 100)

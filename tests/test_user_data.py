@@ -1,0 +1,145 @@
+"""Training on a user's own LeRobot dataset, and the one-line errors for the usual mistakes.
+
+The dataset is built with LeRobot's own ``LeRobotDataset.create`` API (not this project's recorder), from a
+simple controller in the Reach env; every bad input stops before any work, says what is wrong and how to
+fix it in one line, and leaves no output folder behind.
+"""
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lerobot_policy_o2o  # noqa: F401  (registers the LeRobot configs)
+from lerobot_o2o.scripts import train as train_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPE = ROOT / "configs" / "o2o" / "reach_state.json"
+SMALL = [
+    "--policy.offline_steps=20",
+    "--online_steps=60",
+    "--eval.every=60",
+    "--eval.episodes=2",
+    "--batch_size=32",
+]
+
+
+def make_dataset(root: Path, with_reward: bool = True, env_state_dim: int = 6, task: str = "my reach demos"):
+    """Two 30-frame episodes of a proportional controller toward the goal, in LeRobot's own format."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_o2o.envs import O2OFetchEnv
+
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (10,), "names": None},
+        "observation.environment_state": {"dtype": "float32", "shape": (env_state_dim,), "names": None},
+        "action": {"dtype": "float32", "shape": (4,), "names": None},
+        "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+    }
+    if with_reward:
+        features["next.reward"] = {"dtype": "float32", "shape": (1,), "names": None}
+    dataset = LeRobotDataset.create(
+        "me/my_reach", fps=25, features=features, root=root, use_videos=False, video_backend="pyav"
+    )
+    env = O2OFetchEnv("reach", obs_type="state")
+    for episode in range(2):
+        obs, _ = env.reset(seed=episode)
+        for t in range(30):
+            env_state = obs["environment_state"]
+            action = np.r_[np.clip(10 * (env_state[3:6] - obs["agent_pos"][:3]), -1, 1), 1.0].astype(
+                np.float32
+            )
+            next_obs, reward, *_ = env.step(action)
+            frame = {
+                "observation.state": obs["agent_pos"],
+                "observation.environment_state": np.resize(env_state, env_state_dim).astype(np.float32),
+                "action": action,
+                "next.done": np.array([t == 29]),
+                "task": task,
+            }
+            if with_reward:
+                frame["next.reward"] = np.array([reward], dtype=np.float32)
+            dataset.add_frame(frame)
+            obs = next_obs
+        dataset.save_episode()
+    dataset.finalize()
+    env.close()
+    return root
+
+
+@pytest.fixture(scope="module")
+def user_dataset(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("user") / "my_reach")
+
+
+def test_training_on_a_dataset_made_with_lerobots_own_api(user_dataset, tmp_path):
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    out = tmp_path / "run"
+    args = [f"--config_path={RECIPE}", "--dataset.repo_id=me/my_reach", f"--dataset.root={user_dataset}"]
+    train_cli.main([*args, *SMALL, f"--output_dir={out}"])
+    policy = O2OTD3Policy.from_pretrained(out / "policy")
+    assert int(policy.num_updates) == 20 + 60
+    # the state statistics are the dataset's: fitted to its 60 frames
+    raw = np.concatenate([np.load(out / "checkpoint" / "buffer.npz")["states"][:60]])
+    np.testing.assert_allclose(policy.state_input.mean[:16].numpy(), raw.mean(0), atol=1e-5)
+
+
+def _fails(capsys, args, out: Path, message: str) -> None:
+    capsys.readouterr()  # (what making the dataset printed)
+    with pytest.raises(SystemExit) as exit_info:
+        train_cli.main([*args, f"--output_dir={out}"])
+    assert exit_info.value.code == 2
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if line.strip()]
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()  # nothing written
+
+
+def test_a_dataset_root_that_does_not_exist_is_reported_without_a_network_call(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")  # a Hub call would fail differently
+    missing = tmp_path / "no_such_dataset"
+    _fails(
+        capsys, [f"--config_path={RECIPE}", f"--dataset.root={missing}"], tmp_path / "run", "does not exist"
+    )
+
+
+def test_a_dataset_without_rewards_is_refused(tmp_path, capsys):
+    root = make_dataset(tmp_path / "no_reward", with_reward=False)
+    args = [f"--config_path={RECIPE}", f"--dataset.root={root}"]
+    _fails(capsys, args, tmp_path / "run", "has no 'next.reward' feature")
+
+
+def test_a_dataset_of_another_task_is_refused(tmp_path, capsys):
+    push = ROOT / "datasets" / "push_expert"
+    _fails(
+        capsys,
+        [f"--config_path={RECIPE}", f"--dataset.root={push}"],
+        tmp_path / "run",
+        "was recorded for 'push'",
+    )
+    other_shape = make_dataset(tmp_path / "wide", env_state_dim=15)  # no recording note: the shapes tell
+    args = [f"--config_path={RECIPE}", f"--dataset.root={other_shape}"]
+    _fails(
+        capsys,
+        args,
+        tmp_path / "run",
+        "observation.environment_state has shape (15,), the reach env gives (6,)",
+    )
+
+
+def test_invalid_numbers_are_refused_at_parse_time(tmp_path, capsys):
+    for flag, message in (
+        ("--online_steps=-5", "--online_steps=-5: use 0 or more"),
+        ("--batch_size=0", "--batch_size=0"),
+    ):
+        _fails(capsys, [f"--config_path={RECIPE}", flag], tmp_path / "run", message)
+
+
+def test_a_damaged_dataset_names_the_file(user_dataset, tmp_path, capsys):
+    broken = tmp_path / "broken"
+    shutil.copytree(user_dataset, broken)
+    parquet = next((broken / "data").rglob("*.parquet"))
+    parquet.write_bytes(parquet.read_bytes()[: parquet.stat().st_size // 2])  # truncated
+    args = [f"--config_path={RECIPE}", f"--dataset.root={broken}"]
+    _fails(capsys, args, tmp_path / "run", f"{parquet} is not a readable parquet file")
