@@ -18,8 +18,8 @@ def config_classes():
     return {"record": RecordConfig, "o2o": TrainConfig, "base": TrainConfig, "pretrain": PretrainConfig}
 
 
-# configs/methods/ are overrides, not CLI configs: tests/test_benchmark.py composes and parses each of them.
-CLI_CONFIGS = sorted(p for p in CONFIGS.glob("*/*.json") if p.parent.name != "methods")
+# configs/methods/ and configs/experiments/ are overrides, not CLI configs: tests/test_benchmark.py composes and parses each of them.
+CLI_CONFIGS = sorted(p for p in CONFIGS.glob("*/*.json") if p.parent.name not in ("methods", "experiments"))
 
 
 @pytest.mark.parametrize("path", CLI_CONFIGS, ids=lambda p: f"{p.parent.name}/{p.name}")

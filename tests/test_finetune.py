@@ -13,11 +13,11 @@ import lerobot_policy_o2o  # noqa: F401  (registers the policies)
 from lerobot_o2o.encoders.checkpoint import load_encoder, save_encoder
 from lerobot_o2o.encoders.config import CurlConfig
 from lerobot_o2o.encoders.model import CameraEncoder, PixelEncoder
+from lerobot_o2o.policies.batch import Batch
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
 from lerobot_o2o.policies.ferm_sac.modeling_ferm_sac import FermSACPolicy
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
-from lerobot_o2o.rl.buffer import Batch
 
 CAMERAS = ["global", "wrist", "goal"]
 # small: 40 px images, 32 px crops (maps 19 -> 17 -> 15 -> 13 over the whole image, 9 for a crop)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from lerobot_o2o.rl.schedule import O2OSchedule
+from lerobot_o2o.policies.o2o_td3.schedule import O2OSchedule
 
 
 def test_values_at_every_boundary():

@@ -1,6 +1,6 @@
 """One benchmark cell = one ``lerobot-o2o-train`` run of a method on a task with a seed.
 
-A method is ``configs/methods/<method>.json``: overrides applied to the task's base config
+A method is ``configs/methods/<method>.json`` (or ``configs/experiments/``): overrides applied to the task's base config
 (``configs/base/<task>.json`` for pixels, ``<task>_state.json`` for state observations: the task, its
 dataset and budget, and the paper's O2O-TD3 settings), on top of those of the method it names as its
 ``"base"`` if any. The run lives in
@@ -25,7 +25,8 @@ from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 log = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parents[2]
-METHODS_DIR = ROOT / "configs" / "methods"
+METHODS_DIR = ROOT / "configs" / "methods"  # the paper's methods and the shipped recipe
+EXPERIMENTS_DIR = ROOT / "configs" / "experiments"  # this project's probes and ablations of them
 TASK_CONFIGS = ROOT / "configs" / "base"
 RESULT_FILES = (
     "eval.csv",
@@ -48,14 +49,18 @@ SHARED_POLICY_FIELDS = (
 
 
 def methods() -> list[str]:
-    return sorted(p.stem for p in METHODS_DIR.glob("*.json"))
+    return sorted(p.stem for folder in (METHODS_DIR, EXPERIMENTS_DIR) for p in folder.glob("*.json"))
 
 
 def load_method(method: str) -> dict[str, Any]:
-    path = METHODS_DIR / f"{method}.json"
-    if not path.exists():
-        raise ConfigError(f"unknown method {method!r}: choose one of {methods()} (files in {METHODS_DIR})")
-    return json.loads(path.read_text())
+    """A method's config; ``"experiment"`` says whether it is one of configs/experiments/."""
+    for folder in (METHODS_DIR, EXPERIMENTS_DIR):
+        path = folder / f"{method}.json"
+        if path.exists():
+            return {**json.loads(path.read_text()), "experiment": folder == EXPERIMENTS_DIR}
+    raise ConfigError(
+        f"unknown method {method!r}: choose one of {methods()} (files in {METHODS_DIR} and {EXPERIMENTS_DIR})"
+    )
 
 
 def cell_name(method: str, obs: str) -> str:
@@ -99,10 +104,7 @@ def method_overrides(method: str) -> dict[str, Any]:
     if "base" not in spec:
         return spec["overrides"]
     if spec["base"] == method:
-        raise ConfigError(
-            f"method {method!r} names itself as its base ({METHODS_DIR / f'{method}.json'}): name another "
-            'method, or drop "base"'
-        )
+        raise ConfigError(f'method {method!r} names itself as its base: name another method, or drop "base"')
     return _merge(method_overrides(spec["base"]), spec["overrides"])
 
 

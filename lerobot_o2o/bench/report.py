@@ -5,7 +5,7 @@ Reads ``<results>/<task>/<cell>/seed<k>/eval.jsonl`` (+ ``train_config.json``) a
 numbers beside), ``curves_<task>.png`` (mean and min-max over seeds, every cell of the task),
 ``ablation_reach.png`` (TD3, BC->TD3, TD3+BC->TD3, O2O with the transition window) and
 ``gsi_pick_and_place.png`` (GSI x expert/non-expert encoder), and ``cells.json`` (every cell's metrics).
-Methods whose config says ``"experiment": true`` (probes of this project, not the paper's methods) stay out of
+Methods in ``configs/experiments/`` (probes of this project, not the paper's methods) stay out of
 the paper's table and figures: they get their own table beside the O2O cells they vary, and
 ``experiments_<task>.png``.
 """
@@ -311,8 +311,7 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
             )
     return [
         "",
-        'Experiments of this project (not the paper\'s methods; `"experiment": true` in '
-        "`configs/methods/`), beside the default O2O cell: success % at the end of the offline phase, steps to "
+        "Experiments of this project (not the paper's methods; `configs/experiments/`), beside the default O2O cell: success % at the end of the offline phase, steps to "
         "90% and final success %, median [min–max] over seeds (metrics as in the table above).",
         "",
         "| task | method | obs | seeds | end of offline | steps to 90% | final | budget | what changes |",

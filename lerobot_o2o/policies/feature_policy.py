@@ -30,7 +30,7 @@ from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
 from lerobot_o2o.errors import ConfigError
 
 if TYPE_CHECKING:
-    from lerobot_o2o.rl.buffer import Batch
+    from lerobot_o2o.policies.batch import Batch
 
 STATE_KEYS = ("observation.state", "observation.environment_state")
 ACHIEVED_GOALS = ("block", "gripper")
@@ -123,6 +123,8 @@ class FeaturePolicyConfig(PreTrainedConfig):
         return None
 
     def __post_init__(self):
+        if self.device in (None, "auto"):  # the best there is, without LeRobot's "not available" warning
+            self.device = "cuda" if torch.cuda.is_available() else "cpu"
         super().__post_init__()
         if self.frozen_conv_layers < 0:
             raise ConfigError(f"frozen_conv_layers={self.frozen_conv_layers} must be >= 0")

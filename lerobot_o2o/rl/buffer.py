@@ -28,20 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-
-@dataclass
-class Batch:
-    obs: torch.Tensor  # (B, obs_dim) features
-    action: torch.Tensor  # (B, A)
-    reward: torch.Tensor  # (B,)
-    next_obs: torch.Tensor  # (B, obs_dim)
-    terminal: torch.Tensor  # (B,) 1.0 where the next state is terminal (never for Fetch's time limit)
-    is_demo: torch.Tensor  # (B,) bool: the transition comes from the demonstrations
-    # (B,) gamma^k for the k steps that ``reward`` sums (n-step returns); None when every k is 1
-    discount: torch.Tensor | None = None
-    # (B, *frame_shape) the stored encoder inputs of obs / next_obs (fine-tuning); None otherwise
-    obs_frames: torch.Tensor | None = None
-    next_frames: torch.Tensor | None = None
+from lerobot_o2o.policies.batch import Batch
 
 
 @dataclass(frozen=True)

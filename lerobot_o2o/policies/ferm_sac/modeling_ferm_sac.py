@@ -29,7 +29,7 @@ from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, m
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
 
 if TYPE_CHECKING:
-    from lerobot_o2o.rl.buffer import Batch
+    from lerobot_o2o.policies.batch import Batch
 
 
 class SquashedGaussianActor(nn.Module):

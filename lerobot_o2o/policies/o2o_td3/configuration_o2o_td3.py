@@ -8,7 +8,7 @@ from lerobot.configs import PreTrainedConfig
 from lerobot.optim.optimizers import AdamConfig
 
 from lerobot_o2o.policies.feature_policy import STATE_KEYS, FeaturePolicyConfig
-from lerobot_o2o.rl.schedule import O2OSchedule
+from lerobot_o2o.policies.o2o_td3.schedule import O2OSchedule
 
 __all__ = ["STATE_KEYS", "O2OTD3Config"]
 

@@ -1,6 +1,6 @@
 """O2O-TD3 as a LeRobot policy: actor, twin critics and their targets in one module.
 
-The algorithm is TD3+BC (Fujimoto & Gu) with the paper's one change, the schedule (``rl/schedule.py``):
+The algorithm is TD3+BC (Fujimoto & Gu) with the paper's one change, the schedule (``schedule.py``):
 
     critic:  y = r + gamma * min(Q1', Q2')(s', clip(pi'(s') + clip(noise)))        (clipped double-Q)
     actor:   - lambda * Q1(s, pi(s)) + bc_weight(t) * (pi(s) - a)^2,  lambda = alpha / mean|Q|
@@ -33,7 +33,7 @@ from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, m
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 
 if TYPE_CHECKING:
-    from lerobot_o2o.rl.buffer import Batch
+    from lerobot_o2o.policies.batch import Batch
 
 
 class O2OTD3Policy(FeaturePolicy):
