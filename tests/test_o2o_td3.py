@@ -640,6 +640,10 @@ def test_a_checkpoint_from_before_a_field_existed_compares_equal():
     changed = json.loads(json.dumps(today))
     changed["policy"]["alpha"] = 0.5  # a real change still shows
     assert _current_defaults(changed, defaults)["policy"]["alpha"] == 0.5
+    # the migration is said: the fields an older checkpoint lacks are listed (and logged on resume)
+    from lerobot_o2o.rl.trainer import _missing_fields
+
+    assert sorted(_missing_fields(older, defaults)) == ["extend", "policy.privileged_environment_state"]
 
 
 def test_train_and_act_read_the_same_state_features():

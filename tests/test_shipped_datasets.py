@@ -23,7 +23,7 @@ def test_shipped_dataset_loads_offline_with_ten_three_camera_episodes(name):
     assert ds[0]["observation.images.goal"].shape == (3, 100, 100)
     success = list(ds.meta.episodes["success"])
     if name.endswith("_non_expert"):
-        assert sum(success) == 2  # ~20%, as the non-expert's measured rate (benchmarks/non_expert_seeds.py)
+        assert sum(success) == 2  # ~20%, as the non-expert's measured rate (experiments/non_expert_seeds.py)
     else:
         assert all(success)
     info = json.loads((DATASETS / name / RECORDING_INFO).read_text())

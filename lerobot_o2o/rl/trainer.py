@@ -105,7 +105,7 @@ class TrainConfig:
     branch_from: str | None = None
     log_every: int = 500  # updates between training-metric log lines
     # torch intra-op threads. 1 by default: the renderer shares the two cores, and with one other CPU-bound
-    # process an update took 19.0 ms on 2 threads vs 8.4 ms on 1 (idle: 4.8 vs 7.4; benchmarks/torch_threads.py).
+    # process an update took 19.0 ms on 2 threads vs 8.4 ms on 1 (idle: 4.8 vs 7.4; experiments/torch_threads.py).
     torch_threads: int = 1
 
     def __post_init__(self):
@@ -550,6 +550,13 @@ class Trainer:
         defaults = resolved_config(TrainConfig(policy=type(self.cfg.policy)()))
         saved = _current_defaults(state["config"], defaults)
         now = _current_defaults(resolved_config(self.cfg), defaults)
+        assumed = _missing_fields(state["config"], defaults)
+        if assumed:  # the explicit migration of an older checkpoint: said, not silent
+            log.warning(
+                "%s was written before the config fields %s existed: they are taken at today's defaults",
+                ckpt,
+                ", ".join(assumed),
+            )
         # output_dir: a run moved to another folder resumes there (its checkpoint is read from self.out)
         ignored = {"resume", "extend", "branch_from", "output_dir"}
         diff = {k: v for k, v in _changed_fields(saved, now).items() if k.split(".")[0] not in ignored}
@@ -661,6 +668,17 @@ def _changed_fields(then: dict[str, Any], now: dict[str, Any], prefix: str = "")
             out |= _changed_fields(a, b, f"{prefix}{key}.")
         elif a != b:
             out[f"{prefix}{key}"] = [a, b]
+    return out
+
+
+def _missing_fields(config: dict[str, Any], defaults: dict[str, Any], prefix: str = "") -> list[str]:
+    """The dotted fields of ``defaults`` that ``config`` lacks (a checkpoint older than those fields)."""
+    out = []
+    for key, default in defaults.items():
+        if key not in config:
+            out.append(f"{prefix}{key}")
+        elif isinstance(default, dict) and isinstance(config[key], dict) and key != "encoder_config":
+            out += _missing_fields(config[key], default, f"{prefix}{key}.")
     return out
 
 

@@ -87,14 +87,14 @@ class O2OTD3Config(FeaturePolicyConfig):
     # (the paper's E_B), once online data outnumbers the 490 demo transitions the BC term mostly pulls the
     # actor towards its own past actions, and the hand-over lost the offline skill (README).
     bc_on_demos_only: bool = True
-    # Deviation (measured: benchmarks/handover_probe.py): online, the BC term also covers the batch's online
+    # Deviation (measured: experiments/handover_probe.py): online, the BC term also covers the batch's online
     # transitions, with the *end-of-offline actor's* action (kept frozen) as the target; demo transitions
     # keep the demo action. With BC on the demos alone, 250 online updates moved the actor by ~2.5 (of a
     # max 4) at the new goals' states while it stayed within 0.15 at the demos' states: the critic's
     # action-gradient off the demos rules there, and final success fell 95% -> 5%. The anchor fades with
     # bc_weight(t) like the BC term itself. False = the paper's BC target (with bc_on_demos_only: demos only).
     anchor_offline_actor: bool = True
-    # Deviation (pixels with finetune_encoder only; experimental, benchmarks/anchor_drift.py): the anchor reads a
+    # Deviation (pixels with finetune_encoder only; experimental, experiments/anchor_drift.py): the anchor reads a
     # frozen copy of the end-of-offline encoder (centre crop). Otherwise its input is the encoder the critic
     # keeps training online, so its frozen weights meet features they were never trained on and its BC
     # targets drift with the encoder. False = the anchor reads the current encoder.

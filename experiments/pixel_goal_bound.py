@@ -1,6 +1,6 @@
 """Do the three views hold the goal precisely enough for Reach? A supervised upper bound for any encoder.
 
-    python benchmarks/pixel_goal_bound.py [--updates 600] [--cameras global wrist goal]
+    python experiments/pixel_goal_bound.py [--updates 600] [--cameras global wrist goal]
         [--fit outputs/datasets/reach_expert_100 outputs/datasets/reach_non_expert_100]
         [--heldout outputs/encoder_probe_h10/heldout/reach_expert outputs/encoder_probe_h10/heldout/reach_non_expert]
         [--out benchmarks/results/pixel_goal_bound.json]

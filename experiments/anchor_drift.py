@@ -13,7 +13,7 @@ visits in the trainer's evaluation episodes (fixed seeds, deterministic actions)
 - ``success`` of the learning policy and ``anchor_success`` of pi_off on the current encoder (its own
   evaluation episodes, the trainer's seeds): whether the anchor still knows the task.
 
-    python benchmarks/anchor_drift.py --reference RUN/checkpoint/policy --policies step1000 step2000 \
+    python experiments/anchor_drift.py --reference RUN/checkpoint/policy --policies step1000 step2000 \
         --name t2k_seed2     # -> benchmarks/results/reach/anchor_drift/<name>.json
 """
 

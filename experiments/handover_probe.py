@@ -9,8 +9,8 @@ the learning actor is evaluated (20 deterministic episodes, the trainer's eval s
 - ||pi(s) - pi_off(s)|| on the eval states, and on the demo states (where the BC term anchors the actor);
 - from the update just before: lambda, mean Q, BC mse.
 
-    python benchmarks/handover_probe.py                     # the defaults (configs/base/reach_state.json)
-    python benchmarks/handover_probe.py --name ln -- --policy.critic_layer_norm=true
+    python experiments/handover_probe.py                     # the defaults (configs/base/reach_state.json)
+    python experiments/handover_probe.py --name ln -- --policy.critic_layer_norm=true
     # -> benchmarks/results/reach/handover_probe/<name>.json
 """
 

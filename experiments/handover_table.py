@@ -7,7 +7,7 @@ Each run folder in ``benchmarks/results/reach/handover_sweep/`` holds a ``lerobo
       --output_dir=outputs/exp/<name> --policy.alpha=<a> --policy.anchor_offline_actor=<..> \\
       --policy.random_action_prob=<p> --policy.conservative_weight=<c> --policy.exploration_noise=<s>
 
-(the values are the table's columns). ``python benchmarks/handover_table.py`` rewrites the table in that
+(the values are the table's columns). ``python experiments/handover_table.py`` rewrites the table in that
 folder's README between its markers.
 """
 

@@ -1,7 +1,7 @@
 """Why the trainer runs torch on one thread: ms per O2O-TD3 update (MLP 256-256, batch 256) by thread count,
 on an idle machine and with one other CPU-bound process running (as the renderer or another job would be).
 
-    python benchmarks/torch_threads.py [--updates 50]
+    python experiments/torch_threads.py [--updates 50]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """How the shipped non-expert datasets' seeds were chosen.
 
-    python benchmarks/non_expert_seeds.py [--target 2] [--episodes 10]
+    python experiments/non_expert_seeds.py [--target 2] [--episodes 10]
 
 The non-expert's success rate is ~20% (benchmarks/expert_success.py, 100 episodes), but 10 episodes drawn
 at one seed can land anywhere from 0/10 to 5/10. So that the 10-episode non-expert dataset of each task

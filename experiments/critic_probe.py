@@ -6,7 +6,7 @@
    200 uniformly random actions per state that score above pi(s);
 3. the gradient norms of the critic and actor losses on a 50/50 demo/online batch (the clip is 10).
 
-    python benchmarks/critic_probe.py   # -> benchmarks/results/reach/critic_probe.json
+    python experiments/critic_probe.py   # -> benchmarks/results/reach/critic_probe.json
 
 The committed critic_probe.json predates the current O2O defaults (its offline phase ran with alpha 2.5);
 the 500 online steps act greedily, so the anchor and the random actions play no part in it.
