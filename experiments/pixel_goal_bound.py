@@ -59,7 +59,7 @@ def _rounded(values: np.ndarray) -> list[float]:
 def main() -> None:
     import sys
 
-    sys.path.insert(0, str(Path(__file__).parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # encoder_probe
     from lerobot_o2o.encoders import CurlConfig
     from lerobot_o2o.encoders.augment import center_crop, random_crop
     from lerobot_o2o.encoders.model import PixelEncoder
