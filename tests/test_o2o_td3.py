@@ -629,7 +629,8 @@ def test_a_checkpoint_from_before_a_field_existed_compares_equal():
     from dataclasses import asdict
 
     from lerobot_o2o.encoders import CurlConfig
-    from lerobot_o2o.rl.trainer import TrainConfig, _current_defaults, resolved_config
+    from lerobot_o2o.rl.checkpoint import current_defaults as _current_defaults
+    from lerobot_o2o.rl.trainer import TrainConfig, resolved_config
 
     defaults = resolved_config(TrainConfig())
     today = {**defaults, "policy": {**defaults["policy"], "encoder_config": asdict(CurlConfig())}}
@@ -641,7 +642,7 @@ def test_a_checkpoint_from_before_a_field_existed_compares_equal():
     changed["policy"]["alpha"] = 0.5  # a real change still shows
     assert _current_defaults(changed, defaults)["policy"]["alpha"] == 0.5
     # the migration is said: the fields an older checkpoint lacks are listed (and logged on resume)
-    from lerobot_o2o.rl.trainer import _missing_fields
+    from lerobot_o2o.rl.checkpoint import missing_fields as _missing_fields
 
     assert sorted(_missing_fields(older, defaults)) == ["extend", "policy.privileged_environment_state"]
 

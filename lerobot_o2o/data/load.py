@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from lerobot_o2o.data.record import RECORDING_INFO
+from lerobot_o2o.envs import TASKS
 from lerobot_o2o.errors import ConfigError, InputNotFoundError
 
 
@@ -48,3 +50,48 @@ def check_local_dataset(root: Path) -> None:
                 f"{path} is not a readable parquet file ({type(err).__name__}: {err}): the dataset is damaged; "
                 "re-record it (lerobot-o2o-record) or download it again"
             ) from None
+
+
+def check_dataset_task(dataset, task: str) -> None:
+    """One-line errors before any work for a dataset that cannot train ``task``: no rewards, or recorded for
+    another task (its task string is another task's, or lerobot-o2o-record's note says so)."""
+
+    if "next.reward" not in dataset.meta.features:
+        raise ConfigError(
+            f"dataset {dataset.repo_id!r} has no 'next.reward' feature (found {sorted(dataset.meta.features)}): "
+            "RL needs the reward after each action; record it with lerobot-o2o-record or add the column"
+        )
+    recorded = None
+    note = Path(dataset.root) / RECORDING_INFO
+    if note.is_file():
+        recorded = json.loads(note.read_text()).get("spec", {}).get("task")
+    else:
+        strings = set(dataset.meta.tasks.index) if dataset.meta.tasks is not None else set()
+        recorded = next((name for name, spec in TASKS.items() if spec.description in strings), None)
+    if recorded is not None and recorded != task:
+        raise ConfigError(
+            f"dataset {dataset.repo_id!r} ({dataset.root}) was recorded for {recorded!r}, the config trains "
+            f"{task!r}: pass --task={recorded}, or a {task} dataset with --dataset.root"
+        )
+
+
+def check_env_shapes(dataset, task: str, state_keys: list[str]) -> None:
+    """The dataset's low-dimensional features have the shapes the task's env gives (a Push dataset on Reach,
+    or another robot's data, fails here rather than after minutes of training)."""
+    expected = {
+        "observation.state": 10,
+        "observation.environment_state": len(TASKS[task].environment_state_names),
+    }
+    for key in state_keys:
+        found = tuple(dataset.meta.features[key]["shape"])
+        if found != (expected[key],):
+            raise ConfigError(
+                f"dataset {dataset.repo_id!r}: {key} has shape {found}, the {task} env gives ({expected[key]},) "
+                f"(names: {dataset.meta.features[key].get('names')}): pass a {task} dataset, or --task of the "
+                "dataset's task"
+            )
+    action = tuple(dataset.meta.features.get("action", {}).get("shape", ()))
+    if action != (4,):
+        raise ConfigError(
+            f"dataset {dataset.repo_id!r}: action has shape {action}, Fetch's is (4,) [dx, dy, dz, gripper]"
+        )

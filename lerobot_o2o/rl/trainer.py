@@ -25,7 +25,7 @@ import math
 import random
 import shutil
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
 from lerobot_o2o.errors import ConfigError, InputNotFoundError, OutputExistsError
 from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+from lerobot_o2o.rl import checkpoint
 from lerobot_o2o.rl.buffer import Hindsight, ReplayBuffer
 from lerobot_o2o.rl.curves import plot_learning_curve
 from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
@@ -140,16 +141,6 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _rng_state(np_rng: np.random.Generator) -> dict[str, Any]:
-    return {"python": random.getstate(), "numpy": np_rng.bit_generator.state, "torch": torch.get_rng_state()}
-
-
-def _set_rng_state(np_rng: np.random.Generator, state: dict[str, Any]) -> None:
-    random.setstate(state["python"])
-    np_rng.bit_generator.state = state["numpy"]
-    torch.set_rng_state(state["torch"])
-
-
 def resolved_config(cfg: TrainConfig) -> dict[str, Any]:
     import draccus
 
@@ -170,60 +161,11 @@ def write_eval_log(out: Path, rows: list[dict[str, Any]]) -> None:
         writer.writerows(scalar)
 
 
-def check_dataset_task(dataset, task: str) -> None:
-    """One-line errors before any work for a dataset that cannot train ``task``: no rewards, or recorded for
-    another task (its task string is another task's, or lerobot-o2o-record's note says so)."""
-    from lerobot_o2o.data.record import RECORDING_INFO
-    from lerobot_o2o.envs import TASKS
-
-    if "next.reward" not in dataset.meta.features:
-        raise ConfigError(
-            f"dataset {dataset.repo_id!r} has no 'next.reward' feature (found {sorted(dataset.meta.features)}): "
-            "RL needs the reward after each action; record it with lerobot-o2o-record or add the column"
-        )
-    recorded = None
-    note = Path(dataset.root) / RECORDING_INFO
-    if note.is_file():
-        recorded = json.loads(note.read_text()).get("spec", {}).get("task")
-    else:
-        strings = set(dataset.meta.tasks.index) if dataset.meta.tasks is not None else set()
-        recorded = next((name for name, spec in TASKS.items() if spec.description in strings), None)
-    if recorded is not None and recorded != task:
-        raise ConfigError(
-            f"dataset {dataset.repo_id!r} ({dataset.root}) was recorded for {recorded!r}, the config trains "
-            f"{task!r}: pass --task={recorded}, or a {task} dataset with --dataset.root"
-        )
-
-
-def check_env_shapes(dataset, task: str, state_keys: list[str]) -> None:
-    """The dataset's low-dimensional features have the shapes the task's env gives (a Push dataset on Reach,
-    or another robot's data, fails here rather than after minutes of training)."""
-    from lerobot_o2o.envs import TASKS
-
-    expected = {
-        "observation.state": 10,
-        "observation.environment_state": len(TASKS[task].environment_state_names),
-    }
-    for key in state_keys:
-        found = tuple(dataset.meta.features[key]["shape"])
-        if found != (expected[key],):
-            raise ConfigError(
-                f"dataset {dataset.repo_id!r}: {key} has shape {found}, the {task} env gives ({expected[key]},) "
-                f"(names: {dataset.meta.features[key].get('names')}): pass a {task} dataset, or --task of the "
-                "dataset's task"
-            )
-    action = tuple(dataset.meta.features.get("action", {}).get("shape", ()))
-    if action != (4,):
-        raise ConfigError(
-            f"dataset {dataset.repo_id!r}: action has shape {action}, Fetch's is (4,) [dx, dy, dz, gripper]"
-        )
-
-
 class Trainer:
     def __init__(self, cfg: TrainConfig):
         from lerobot.utils.feature_utils import dataset_to_policy_features
 
-        from lerobot_o2o.data.load import open_dataset
+        from lerobot_o2o.data.load import check_dataset_task, check_env_shapes, open_dataset
         from lerobot_o2o.policies import make_pre_post_processors, policy_class
         from lerobot_o2o.rl.observations import Featurizer
 
@@ -234,7 +176,7 @@ class Trainer:
         self.rng = np.random.default_rng(cfg.seed)
 
         self.dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
-        check_dataset_task(self.dataset, cfg.task)
+        check_dataset_task(self.dataset, cfg.task)  # (data/load.py: one-line errors before any work)
         pcfg = cfg.policy
         features = dataset_to_policy_features(self.dataset.meta.features)
         if pcfg.uses_pixels:
@@ -497,25 +439,16 @@ class Trainer:
         imageio.mimsave(path, frames, fps=25)
 
     def save_checkpoint(self) -> None:
-        ckpt = self.out / "checkpoint"
-        tmp = partial_path(ckpt)
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        self._save_policy(tmp / "policy")
-        torch.save(
-            {
-                "optimizer": self.optimizer.state_dict(),
-                "env_steps": self.env_steps,
-                "rng": _rng_state(self.rng),
-                "eval_rows": self.eval_rows,
-                "config": resolved_config(self.cfg),
-                "train_stats": self.train_stats.state_dict(),
-                "episode": self._episode_state(),
-            },
-            tmp / "trainer_state.pt",
-        )
-        np.savez(tmp / "buffer.npz", **self.buffer.state_dict())
-        replace_dir(tmp, ckpt)
+        state = {
+            "optimizer": self.optimizer.state_dict(),
+            "env_steps": self.env_steps,
+            "rng": checkpoint.rng_state(self.rng),
+            "eval_rows": self.eval_rows,
+            "config": resolved_config(self.cfg),
+            "train_stats": self.train_stats.state_dict(),
+            "episode": self._episode_state(),
+        }
+        checkpoint.write(self.out / "checkpoint", state, self.buffer.state_dict(), self._save_policy)
 
     def _episode_state(self) -> dict[str, Any] | None:
         """The online episode in progress (None before the first online step): the simulator's state, the
@@ -531,12 +464,7 @@ class Trainer:
 
     def keep_offline_checkpoint(self) -> Path:
         """Copy checkpoint/ (just written at the end of the offline phase) to offline_checkpoint/, atomically."""
-        kept = self.out / "offline_checkpoint"
-        tmp = partial_path(kept)
-        shutil.rmtree(tmp, ignore_errors=True)
-        shutil.copytree(self.out / "checkpoint", tmp)
-        replace_dir(tmp, kept)
-        return kept
+        return checkpoint.copy(self.out / "checkpoint", self.out / "offline_checkpoint")
 
     def load_checkpoint(self, ckpt: Path | None = None) -> dict[str, list[Any]]:
         """Continue from ``ckpt`` (default: this run's own checkpoint, which must have the same config).
@@ -546,46 +474,17 @@ class Trainer:
         """
         branching = ckpt is not None
         ckpt = ckpt if branching else self.out / "checkpoint"
-        state = torch.load(ckpt / "trainer_state.pt", weights_only=False)
+        state = checkpoint.read(ckpt)
         defaults = resolved_config(TrainConfig(policy=type(self.cfg.policy)()))
-        saved = _current_defaults(state["config"], defaults)
-        now = _current_defaults(resolved_config(self.cfg), defaults)
-        assumed = _missing_fields(state["config"], defaults)
-        if assumed:  # the explicit migration of an older checkpoint: said, not silent
-            log.warning(
-                "%s was written before the config fields %s existed: they are taken at today's defaults",
-                ckpt,
-                ", ".join(assumed),
-            )
-        # output_dir: a run moved to another folder resumes there (its checkpoint is read from self.out)
-        ignored = {"resume", "extend", "branch_from", "output_dir"}
-        diff = {k: v for k, v in _changed_fields(saved, now).items() if k.split(".")[0] not in ignored}
-        changed = sorted(diff)
-        if branching:
-            if self.cfg.online_steps <= state["env_steps"]:
-                raise ConfigError(
-                    f"--branch_from {ckpt} is at online step {state['env_steps']}: pass --online_steps above it "
-                    f"(got {self.cfg.online_steps})"
-                )
-            log.info(
-                "branching from %s at env step %d; changed: %s", ckpt, state["env_steps"], diff or "none"
-            )
-            changed = []
-        if self.cfg.extend and "online_steps" in changed:
-            if self.cfg.online_steps <= state["env_steps"]:
-                raise ConfigError(
-                    f"--extend grows the budget: {self.out} has run {state['env_steps']} online steps "
-                    f"already, so pass --online_steps above that (got {self.cfg.online_steps})"
-                )
-            changed.remove("online_steps")
-            log.info(
-                "extending %s: %d -> %d online steps", self.out, saved["online_steps"], self.cfg.online_steps
-            )
-        if changed:
-            raise ConfigError(
-                f"cannot resume {self.out}: the config changed ({', '.join(changed)}); "
-                "resume with the same config, or start a new --output_dir"
-            )
+        diff = checkpoint.check_continuation(
+            ckpt,
+            state["config"],
+            resolved_config(self.cfg),
+            defaults,
+            state["env_steps"],
+            branching=branching,
+            extend=self.cfg.extend,
+        )
         from safetensors.torch import load_file
 
         try:
@@ -600,11 +499,10 @@ class Trainer:
         if branching:  # keep Adam's moments, take this config's lr etc. (loading restores the saved ones)
             for group, mine in zip(self.optimizer.param_groups, settings, strict=True):
                 group.update(mine)
-        with np.load(ckpt / "buffer.npz") as buffer:
-            self.buffer.load_state_dict(dict(buffer))
+        self.buffer.load_state_dict(checkpoint.read_buffer(ckpt))
         self.env_steps = state["env_steps"]
         self.eval_rows = state["eval_rows"]
-        _set_rng_state(self.rng, state["rng"])
+        checkpoint.set_rng_state(self.rng, state["rng"])
         if "episode" not in state and state["env_steps"] > 0:  # older: no episode in progress kept
             log.warning(
                 "%s predates checkpoints of the online episode in progress: the run goes on with a new "
@@ -646,58 +544,6 @@ class Trainer:
             env.close()
 
 
-def _current_defaults(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
-    """``config`` completed with today's defaults, so a checkpoint written before a field existed still
-    resumes (the field was, in effect, at its default): keys missing from it (at any depth) are taken from
-    ``defaults`` (a default config), and its encoder config is completed by today's ``CurlConfig``."""
-    out = _fill_missing(config, defaults)
-    encoder = out.get("policy", {}).get("encoder_config")
-    if encoder is not None:
-        from lerobot_o2o.encoders import CurlConfig
-
-        out["policy"] = {**out["policy"], "encoder_config": asdict(CurlConfig.from_dict(encoder))}
-    return out
-
-
-def _changed_fields(then: dict[str, Any], now: dict[str, Any], prefix: str = "") -> dict[str, list[Any]]:
-    """{dotted field: [then, now]} for every leaf that differs (e.g. ``policy.lr``)."""
-    out: dict[str, list[Any]] = {}
-    for key in dict.fromkeys([*then, *now]):
-        a, b = then.get(key), now.get(key)
-        if isinstance(a, dict) and isinstance(b, dict):
-            out |= _changed_fields(a, b, f"{prefix}{key}.")
-        elif a != b:
-            out[f"{prefix}{key}"] = [a, b]
-    return out
-
-
-def _missing_fields(config: dict[str, Any], defaults: dict[str, Any], prefix: str = "") -> list[str]:
-    """The dotted fields of ``defaults`` that ``config`` lacks (a checkpoint older than those fields)."""
-    out = []
-    for key, default in defaults.items():
-        if key not in config:
-            out.append(f"{prefix}{key}")
-        elif isinstance(default, dict) and isinstance(config[key], dict) and key != "encoder_config":
-            out += _missing_fields(config[key], default, f"{prefix}{key}.")
-    return out
-
-
-def _fill_missing(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
-    out = {k: v for k, v in defaults.items() if k not in config}
-    for key, value in config.items():
-        default = defaults.get(key)
-        both_dicts = isinstance(value, dict) and isinstance(default, dict)
-        out[key] = _fill_missing(value, default) if both_dicts else value
-    return out
-
-
-def _checkpoint_dir(path: Path) -> Path:
-    for ckpt in (path, path / "checkpoint"):
-        if (ckpt / "trainer_state.pt").is_file():
-            return ckpt
-    raise InputNotFoundError(f"--branch_from {path}: no trainer_state.pt there or in its checkpoint/ folder")
-
-
 def _record_provenance(path: Path, env_step: int) -> None:
     """Append what runs now (package version, git commit, libraries) to the run's ``provenance.json``: one
     entry per process, so a resumed run says which code ran from which env step."""
@@ -712,11 +558,11 @@ def train(cfg: TrainConfig) -> Path:
         raise OutputExistsError(
             f"output_dir {out} already exists: pass --resume=true to continue it, or a new --output_dir"
         )
-    if cfg.resume and not (out / "checkpoint" / "trainer_state.pt").exists():
+    if cfg.resume and not checkpoint.exists(out / "checkpoint"):
         raise InputNotFoundError(
             f"nothing to resume in {out} (no checkpoint/): drop --resume to start a new run"
         )
-    source = None if cfg.resume or not cfg.branch_from else _checkpoint_dir(Path(cfg.branch_from))
+    source = None if cfg.resume or not cfg.branch_from else checkpoint.checkpoint_dir(Path(cfg.branch_from))
     if source is not None and cfg.init_from:
         raise ConfigError(
             "pass --branch_from or --init_from, not both: a branch takes the source run's policy"
