@@ -103,7 +103,9 @@ class O2OTD3Policy(FeaturePolicy):
             )
         if offline is None:
             offline = self.actor_offline(self.actor_input(features))
-        q = self.actor_value(self.critic(features.expand(2, *features.shape), torch.stack([action, offline])))
+        q = self.critic(features.expand(2, *features.shape), torch.stack([action, offline]))
+        # pessimistic: the RL actor maximises the critics' estimate, so it lands where they overestimate
+        q = q.min(0).values if self.config.best_of_actors_pessimistic else self.actor_value(q)
         return torch.where((q[1] > q[0]).unsqueeze(-1), offline, action)
 
     def actor_value(self, q: Tensor) -> Tensor:
@@ -201,6 +203,7 @@ class O2OTD3Policy(FeaturePolicy):
             discount=b.discount,
             offline=offline,
             anchor_action=self.anchor_action(b) if self.is_actor_step(update_actor) and not offline else None,
+            anchor_weight=self.anchor_weight(t),
         )
 
     def schedule_values(self, t: int) -> dict[str, float | str]:
@@ -209,6 +212,10 @@ class O2OTD3Policy(FeaturePolicy):
             "bc_weight": self.bc_weight(t),
             "exploration_scale": self.schedule.exploration_scale(t),
         }
+
+    def anchor_weight(self, t: int) -> float:
+        """The anchor's weight: f(t) itself (bc_weight_floor holds the demo term only), 0 for TD3 -> TD3."""
+        return 0.0 if self.config.offline_objective == "td3" else self.schedule.bc_weight(t)
 
     def bc_weight(self, t: int) -> float:
         """f(t) (no lower than ``bc_weight_floor``), or 0 throughout for the TD3 -> TD3 baseline."""
@@ -230,6 +237,7 @@ class O2OTD3Policy(FeaturePolicy):
         discount: Tensor | None = None,
         offline: bool = False,
         anchor_action: Tensor | None = None,
+        anchor_weight: float | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
@@ -240,7 +248,7 @@ class O2OTD3Policy(FeaturePolicy):
         replaces gamma per sample for n-step targets (gamma^k; ``reward`` then sums the k rewards).
         ``offline`` with ``offline_objective="bc"``: the actor clones the demos and the critics do not learn.
         ``anchor_action`` (B, A): the anchor's BC target at online transitions when it is not read from ``obs``
-        (:meth:`anchor_action`).
+        (:meth:`anchor_action`); ``anchor_weight``: its weight (default ``bc_weight``).
         """
         cfg = self.config
         if offline and cfg.offline_objective == "bc":
@@ -276,32 +284,40 @@ class O2OTD3Policy(FeaturePolicy):
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
             q_pi = self.actor_value(functional_call(self.critic, frozen, (obs, pi)))
             lam = cfg.alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
-            # the BC target per sample and which samples the BC term averages over
-            target, counted = action, torch.ones_like(q_pi, dtype=torch.bool)
-            if cfg.anchor_offline_actor and not offline and is_demo is not None:
+            # The BC term: towards the demos' actions at demo samples (Q-filtered online) and, with the
+            # anchor, towards the frozen end-of-offline actor's at online samples. The anchor fades with
+            # f(t) itself; the demo part never below bc_weight_floor (rl_loss passes both weights).
+            demo = is_demo if is_demo is not None else torch.ones_like(q_pi, dtype=torch.bool)
+            anchored = cfg.anchor_offline_actor and not offline and is_demo is not None
+            target, counted = action, demo if cfg.bc_on_demos_only or anchored else torch.ones_like(demo)
+            if anchored:
                 self.freeze_anchor()  # the first online update: freeze the end-of-offline actor
                 with torch.no_grad():
                     anchor = (
                         self.actor_offline(self.actor_input(obs)) if anchor_action is None else anchor_action
                     )
-                target = torch.where(is_demo.unsqueeze(-1), action, anchor)
-            elif cfg.bc_on_demos_only and is_demo is not None:
-                counted = is_demo
-            denominator = counted.float().sum().clamp(min=1.0)  # the filter below drops terms, not weight
-            if cfg.bc_q_filter and not offline:  # Nair et al.: clone only where the critics prefer it
+                target = torch.where(demo.unsqueeze(-1), action, anchor)
+            # the mean over the samples BC covers (all of the batch with the anchor); the filter below
+            # drops terms, not weight
+            denominator = (torch.ones_like(demo) if anchored else counted).float().sum().clamp(min=1.0)
+            if cfg.bc_q_filter and not offline:  # Nair et al.: clone a demo only where the critics prefer it
                 with torch.no_grad():
-                    # Q(s, a_data) is the critic loss's own forward pass when the BC target is the data's
-                    q_target = q.detach() if target is action else self.critic(obs, target)
-                    counted = counted & (self.actor_value(q_target) > q_pi)
+                    # Q(s, a_data) is the critic loss's own forward pass
+                    counted = counted & (self.actor_value(q.detach()) > q_pi)
             sq = ((pi - target) ** 2).mean(dim=-1)
             bc = (sq * counted.float()).sum() / denominator
             actor_loss = -lam * q_pi.mean() + bc_weight * bc  # <- the O2O change: bc_weight(t)
+            if anchored:
+                anchor_mse = (sq * (~demo).float()).sum() / denominator
+                actor_loss = actor_loss + (bc_weight if anchor_weight is None else anchor_weight) * anchor_mse
+                info["anchor_mse"] = anchor_mse.item()
+                bc = bc + anchor_mse
             if cfg.action_l2:
                 actor_loss = actor_loss + cfg.action_l2 * (pi**2).mean()
             loss = loss + actor_loss
             info |= {"actor_loss": actor_loss.item(), "bc_mse": bc.item(), "lambda": lam}
-            if cfg.bc_q_filter:  # the share of the BC term's samples the filter kept
-                info["bc_kept"] = counted.float().sum().item() / denominator.item()
+            if cfg.bc_q_filter:  # the share of the demo samples the filter kept
+                info["bc_kept"] = counted.float().sum().item() / demo.float().sum().clamp(min=1.0).item()
         return loss, info
 
     def conservative_gap(self, obs: Tensor, action: Tensor, valid: Tensor | None) -> Tensor:
