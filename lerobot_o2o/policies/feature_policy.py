@@ -308,18 +308,21 @@ class CriticEnsemble(nn.Module):
             )
             self.biases.append(nn.Parameter(torch.empty(num_critics, 1, fan_out).uniform_(-bound, bound)))
 
-    def forward(self, obs: Tensor, action: Tensor) -> Tensor:
+    def forward(self, obs: Tensor, action: Tensor, first: int | None = None) -> Tensor:
+        """``(num_critics, ...)`` values, or of the first ``first`` critics alone (what TD3's actor reads:
+        Q1, at half the cost of both)."""
         x = torch.cat([obs, action], dim=-1)
         lead = x.shape[:-1]
-        h = x.reshape(1, -1, x.shape[-1]).expand(self.num_critics, -1, -1)
+        members = self.num_critics if first is None else first
+        h = x.reshape(1, -1, x.shape[-1]).expand(members, -1, -1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            h = torch.baddbmm(b, h, w)
+            h = torch.baddbmm(b[:members], h, w[:members])
             if i < last:
                 if self.layer_norm:
                     h = nn.functional.layer_norm(h, h.shape[-1:])
                 h = torch.relu(h)
-        return h.reshape(self.num_critics, *lead)
+        return h.reshape(members, *lead)
 
 
 class FeaturePolicy(PreTrainedPolicy):

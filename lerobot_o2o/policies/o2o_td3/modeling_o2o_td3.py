@@ -108,6 +108,11 @@ class O2OTD3Policy(FeaturePolicy):
         q = q.min(0).values if self.config.best_of_actors_pessimistic else self.actor_value(q)
         return torch.where((q[1] > q[0]).unsqueeze(-1), offline, action)
 
+    @property
+    def actor_critics(self) -> int | None:
+        """How many critics the actor's value needs: Q1 alone for the twins, all of an ensemble."""
+        return 1 if self.config.num_critics == 2 else None
+
     def actor_value(self, q: Tensor) -> Tensor:
         """What the actor maximises from ``(num_critics, ...)`` values: Q1 for TD3's twin critics, the
         ensemble's mean for more (RLPD)."""
@@ -282,7 +287,9 @@ class O2OTD3Policy(FeaturePolicy):
             pi = self.actor(self.actor_input(obs))
             # Q through detached critic weights: the actor loss must not move the critics.
             frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
-            q_pi = self.actor_value(functional_call(self.critic, frozen, (obs, pi)))
+            q_pi = self.actor_value(
+                functional_call(self.critic, frozen, (obs, pi), {"first": self.actor_critics})
+            )
             lam = cfg.alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
             # The BC term: towards the demos' actions at demo samples (Q-filtered online) and, with the
             # anchor, towards the frozen end-of-offline actor's at online samples. The anchor fades with
