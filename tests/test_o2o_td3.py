@@ -712,7 +712,7 @@ def test_target_is_the_min_of_the_twins_or_of_a_random_pair_and_the_actor_follow
         state_policy(num_critics=1)
 
 
-def test_q_filter_keeps_the_bc_term_only_where_the_critic_prefers_the_demo_action_online():
+def test_q_filter_keeps_the_bc_term_only_where_the_critic_prefers_the_demo_action_after_the_handover():
     policy = state_policy(bc_q_filter=True)
     b = feature_batch(n=64)
     demo = torch.ones(64, dtype=torch.bool)
@@ -723,12 +723,19 @@ def test_q_filter_keeps_the_bc_term_only_where_the_critic_prefers_the_demo_actio
         )
         sq = ((pi - b["action"]) ** 2).mean(-1)
     assert 0 < prefers_demo.sum() < 64  # a random critic prefers some demo actions, not all
-    _, online = policy.td3_loss(**b, bc_weight=1.0, is_demo=demo)
+    _, online = policy.td3_loss(**b, bc_weight=1.0, is_demo=demo, after_handover=True)
     assert online["bc_mse"] == pytest.approx((sq * prefers_demo).mean().item(), rel=1e-5)
     assert online["bc_kept"] == pytest.approx(prefers_demo.float().mean().item())  # all 64 are demos
     policy.num_updates.zero_()
     _, offline = policy.td3_loss(**b, bc_weight=1.0, is_demo=demo, offline=True)
     assert offline["bc_mse"] == pytest.approx(sq.mean().item(), rel=1e-5)  # offline: no filter
+    policy.num_updates.zero_()
+    _, transition = policy.td3_loss(**b, bc_weight=0.5, is_demo=demo)
+    assert transition["bc_mse"] == pytest.approx(sq.mean().item(), rel=1e-5)  # in the hand-over: none
+    assert (
+        policy.schedule_values(policy.config.offline_steps + policy.config.transition_steps)["phase"]
+        == "online"
+    )
 
 
 def test_best_of_actors_acts_and_bootstraps_with_the_action_the_critic_values_more():

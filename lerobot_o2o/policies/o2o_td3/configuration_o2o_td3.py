@@ -55,10 +55,12 @@ class O2OTD3Config(FeaturePolicyConfig):
     # episode and its reward recomputed with the env's compute_reward. Sparse rewards then carry signal
     # from the first episode. Needs the goal as a vector input (the state mode). 0 = the paper.
     her_ratio: float = 0.0
-    # Deviation (Q-filter, Nair et al. 2018): online, the BC term counts only where the critics value the
-    # BC target's action above the actor's own, so the demos cannot hold the actor back where it has
-    # learned better. (Offline the critics have seen the demos' actions alone and cannot judge.) False =
-    # the paper's BC term everywhere.
+    # Deviation (Q-filter, Nair et al. 2018): once the hand-over is over (f(t) = 0, the BC term then at
+    # bc_weight_floor), the demo BC term counts only where the critics value the demo's action above the
+    # actor's own, so the demos cannot hold the actor back where it has learned better. Not before: offline
+    # the critics have seen the demos' actions alone, and switched on at the hand-over the filter dropped
+    # most of the BC term at once and the policy with it (PickAndPlace 55% -> 30% in 500 steps, 50% without
+    # it; docs/experiments.md). False = the paper's BC term everywhere.
     bc_q_filter: bool = False
     # Deviation (Nair et al. 2018 keep BC throughout): bc_weight(t) never falls below this, so online the
     # schedule hands over from 1 to this floor instead of 0 (exploration_scale still rises 0 -> 1). With

@@ -209,6 +209,7 @@ class O2OTD3Policy(FeaturePolicy):
             offline=offline,
             anchor_action=self.anchor_action(b) if self.is_actor_step(update_actor) and not offline else None,
             anchor_weight=self.anchor_weight(t),
+            after_handover=phase == "online",
         )
 
     def schedule_values(self, t: int) -> dict[str, float | str]:
@@ -243,6 +244,7 @@ class O2OTD3Policy(FeaturePolicy):
         offline: bool = False,
         anchor_action: Tensor | None = None,
         anchor_weight: float | None = None,
+        after_handover: bool = False,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
@@ -253,7 +255,8 @@ class O2OTD3Policy(FeaturePolicy):
         replaces gamma per sample for n-step targets (gamma^k; ``reward`` then sums the k rewards).
         ``offline`` with ``offline_objective="bc"``: the actor clones the demos and the critics do not learn.
         ``anchor_action`` (B, A): the anchor's BC target at online transitions when it is not read from ``obs``
-        (:meth:`anchor_action`); ``anchor_weight``: its weight (default ``bc_weight``).
+        (:meth:`anchor_action`); ``anchor_weight``: its weight (default ``bc_weight``). ``after_handover``:
+        the transition is over (the phase "online"), where ``bc_q_filter`` applies.
         """
         cfg = self.config
         if offline and cfg.offline_objective == "bc":
@@ -307,7 +310,7 @@ class O2OTD3Policy(FeaturePolicy):
             # the mean over the samples BC covers (all of the batch with the anchor); the filter below
             # drops terms, not weight
             denominator = (torch.ones_like(demo) if anchored else counted).float().sum().clamp(min=1.0)
-            if cfg.bc_q_filter and not offline:  # Nair et al.: clone a demo only where the critics prefer it
+            if cfg.bc_q_filter and after_handover:  # Nair et al.: clone a demo only where critics prefer it
                 with torch.no_grad():
                     # Q(s, a_data) is the critic loss's own forward pass
                     counted = counted & (self.actor_value(q.detach()) > q_pi)
