@@ -781,3 +781,18 @@ def test_state_statistics_are_fitted_to_the_demo_frames_relative_positions_inclu
     assert policy.state_input.std[16:19].max() < 0.03 < policy.state_input.std[10:13].min()
     assert policy.state_input.std[13:16].min() == pytest.approx(0.01)  # constant: the floor
     torch.testing.assert_close(policy.state_input.mean[:16], raw.mean(0))
+
+
+def test_a_checkpoint_with_a_field_the_code_no_longer_has_resumes_and_says_so(caplog):
+    from lerobot_o2o.rl.checkpoint import check_continuation
+    from lerobot_o2o.rl.trainer import TrainConfig, resolved_config
+
+    now = resolved_config(TrainConfig())
+    saved = json.loads(json.dumps(now))
+    saved["policy"]["a_removed_toggle"] = False
+    assert check_continuation(Path("ckpt"), saved, now, now, 10, branching=False, extend=False) == {}
+    assert "policy.a_removed_toggle" in caplog.text
+    changed = json.loads(json.dumps(saved))
+    changed["policy"]["alpha"] = 0.1
+    with pytest.raises(ValueError, match=r"the config changed \(policy.alpha\)"):
+        check_continuation(Path("ckpt"), changed, now, now, 10, branching=False, extend=False)

@@ -94,6 +94,10 @@ def check_continuation(
             ckpt,
             ", ".join(assumed),
         )
+    removed = missing_fields(defaults, saved)  # fields the code no longer has
+    if removed:
+        log.warning("%s has config fields the code no longer has, ignored: %s", ckpt, ", ".join(removed))
+        saved = _without(saved, removed)
     then, now = current_defaults(saved, defaults), current_defaults(now, defaults)
     diff = {k: v for k, v in changed_fields(then, now).items() if k.split(".")[0] not in IGNORED}
     online_steps = now["online_steps"]
@@ -174,4 +178,17 @@ def fill_missing(config: dict[str, Any], defaults: dict[str, Any]) -> dict[str, 
         default = defaults.get(key)
         both_dicts = isinstance(value, dict) and isinstance(default, dict)
         out[key] = fill_missing(value, default) if both_dicts else value
+    return out
+
+
+def _without(config: dict[str, Any], dotted: list[str]) -> dict[str, Any]:
+    """``config`` without the dotted fields ``dotted``."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in config.items()}
+    for name in dotted:
+        *parents, leaf = name.split(".")
+        node = out
+        for parent in parents:
+            node[parent] = dict(node[parent])
+            node = node[parent]
+        node.pop(leaf, None)
     return out
