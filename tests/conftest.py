@@ -47,7 +47,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering for the env test
 
 @pytest.fixture(scope="session")
 def local_hub():
-    """A `LocalHub` on `HF_ENDPOINT`, shared by the session; the client's hard-coded huggingface.co URLs
+    """A `LocalHub` on `HF_ENDPOINT`, shared by the test session; the client's hard-coded huggingface.co URLs
     (`RepoCard.validate()` posts to https://huggingface.co/api/validate-yaml) are rerouted to it."""
     import httpx
 

@@ -9,6 +9,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+# every other text a reader meets: result notes, experiment and dataset cards, model cards, configs
+TEXTS = sorted(
+    p
+    for pattern in (
+        "benchmarks/results/**/*.md",
+        "experiments/*.md",
+        "models/*/README.md",
+        "configs/**/*.json",
+    )
+    for p in ROOT.glob(pattern)
+)
 REGENERATE = ".venv/bin/python -m lerobot_o2o.utils.config_docs > docs/configs.md"
 
 FORBIDDEN = [re.compile(r"(?i)\b(session|sessions)\b"), re.compile(r"(?i)\bissue #?\d+")]
@@ -39,7 +50,7 @@ def test_readme_is_short():
     )
 
 
-@pytest.mark.parametrize("page", PAGES, ids=_ids(PAGES))
+@pytest.mark.parametrize("page", PAGES + TEXTS, ids=_ids(PAGES + TEXTS))
 def test_pages_describe_the_software(page):
     for number, line in enumerate(page.read_text().splitlines(), 1):
         for pattern in FORBIDDEN:
