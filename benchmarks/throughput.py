@@ -3,6 +3,7 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
 
     python benchmarks/throughput.py                 # both parts -> benchmarks/results/throughput.json
     python benchmarks/throughput.py --part updates  # the update micro-benchmark only (~1 min)
+    python benchmarks/throughput.py --part state --task pick_and_place  # the true-state recipe (~1 min)
     python benchmarks/throughput.py --part finetune # updates that fine-tune the encoder (~5 min)
     python benchmarks/throughput.py --part precision --encoder outputs/encoders/reach_expert  # fp32 vs bf16
     python benchmarks/throughput.py --part finetune --encoder outputs/encoders/reach_expert_keypoints_bf16 \
@@ -137,6 +138,52 @@ def update_benchmark(repeats: int) -> dict:
     }
 
 
+def state_recipe(task: str, online_steps: int, repeats: int) -> dict:
+    """The shipped true-state recipe (configs/o2o/<task>_state.json): one update (IBRL targets, HER batch,
+    3x256 LayerNorm twin critics) on the demo buffer, then ``online_steps`` online steps end to end (env
+    step, acting, buffer insert, update) and one 20-episode evaluation."""
+    import tempfile
+
+    import draccus
+
+    from lerobot_o2o.rl.trainer import TrainConfig, Trainer
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = draccus.parse(
+            TrainConfig,
+            args=[
+                f"--config_path={ROOT / 'configs' / 'o2o' / f'{task}_state.json'}",
+                f"--online_steps={online_steps}",
+                f"--eval.every={10 * online_steps}",
+                f"--checkpoint_every={10 * online_steps}",
+                f"--output_dir={tmp}/run",
+                "--policy.offline_steps=50",
+            ],
+        )
+        trainer = Trainer(cfg)
+        trainer.load_demos()
+        trainer.run_offline()
+        trainer.policy.freeze_anchor()
+        t = cfg.policy.offline_steps + 1  # an online update (the hand-over's: the anchor's BC term too)
+        update = _time(lambda: trainer.update(t), repeats)
+        trainer.policy.num_updates.zero_()
+        start = time.perf_counter()
+        trainer.run_online()
+        online = time.perf_counter() - start
+        start = time.perf_counter()
+        trainer.evaluate()
+        evaluation = time.perf_counter() - start
+        trainer.close()
+    return {
+        "task": task,
+        "ms_per_update": round(update, 2),
+        "online_env_steps_per_s": round(online_steps / online, 1),
+        "ms_per_online_step": round(1000 * online / online_steps, 2),
+        "seconds_per_evaluation_of_20_episodes": round(evaluation, 2),
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
 def end_to_end(online_steps: int) -> dict:
     from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
     from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
@@ -263,7 +310,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--part", choices=["updates", "e2e", "finetune", "precision", "all"], default="all")
+    parser.add_argument(
+        "--part", choices=["updates", "e2e", "state", "finetune", "precision", "all"], default="all"
+    )
+    parser.add_argument("--task", default="pick_and_place", help="the state part's task")
     parser.add_argument(
         "--encoder",
         type=Path,
@@ -291,6 +341,9 @@ def main() -> None:
     if args.part in ("e2e", "all"):
         result["end_to_end_pixels_reach"] = end_to_end(args.online_steps)
         print(json.dumps(result["end_to_end_pixels_reach"], indent=2))
+    if args.part in ("state", "all"):
+        result[f"state_recipe_{args.task}"] = state_recipe(args.task, args.online_steps, args.repeats)
+        print(json.dumps(result[f"state_recipe_{args.task}"], indent=2))
     if args.part == "finetune":  # ~5 min: not part of "all"
         settings = FINETUNE_SETTINGS if args.frozen_layers is None else tuple(args.frozen_layers)
         default = args.batch_size == 256 and args.frozen_layers is None and args.threads == 1
