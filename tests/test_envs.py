@@ -244,3 +244,20 @@ def test_episodes_evaluated_side_by_side_equal_one_at_a_time():
     assert stacked["a"].shape == (4, 2) and stacked["b"]["c"].shape == (4, 3)
     for env in envs:
         env.close()
+
+
+def test_the_rig_shows_the_block_and_the_goal_at_reset():
+    # the shipped rig's floor (benchmarks/visibility.py measures it over every demo frame): at reset the
+    # fixed global view shows the block and the goal marker, and the goal view the goal at its centre
+    from lerobot_o2o.envs.visibility import Visibility
+
+    for task in ("push", "pick_and_place"):
+        env = O2OFetchEnv(task, image_size=100)
+        env.reset(seed=0)
+        seen = Visibility(env)
+        global_view, goal_view = seen.pixels("global"), seen.pixels("goal")
+        assert global_view["block"] >= 30 and global_view["goal"] >= 10, (task, global_view)
+        assert goal_view["goal"] >= 40 and goal_view["block"] >= 30, (task, goal_view)
+        assert seen.pixels("wrist")["gripper"] >= 500  # the fingers fill the hand-eye view
+        seen.close()
+        env.close()
