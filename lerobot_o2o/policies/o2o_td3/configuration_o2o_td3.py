@@ -70,6 +70,9 @@ class O2OTD3Config(FeaturePolicyConfig):
     # online, act and bootstrap TD targets with whichever of the two actions the critics value more. The
     # offline skill then acts wherever it is better until the RL actor surpasses it. False = the paper.
     best_of_actors: bool = False
+    # Experimental: best_of_actors compares the two actions by the min over the critics instead of what the
+    # actor maximises (Q1 of TD3's twins): the RL actor climbs Q1's errors, the other critic checks them.
+    best_of_actors_pessimistic: bool = False
 
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
     # TD3+BC: lambda = alpha / mean|Q|. Deviation: 1.5, not TD3+BC's 2.5. On Reach (state, with the anchor and

@@ -103,7 +103,9 @@ class O2OTD3Policy(FeaturePolicy):
             )
         if offline is None:
             offline = self.actor_offline(self.actor_input(features))
-        q = self.actor_value(self.critic(features.expand(2, *features.shape), torch.stack([action, offline])))
+        q = self.critic(features.expand(2, *features.shape), torch.stack([action, offline]))
+        # pessimistic: the RL actor maximises the critics' estimate, so it lands where they overestimate
+        q = q.min(0).values if self.config.best_of_actors_pessimistic else self.actor_value(q)
         return torch.where((q[1] > q[0]).unsqueeze(-1), offline, action)
 
     @property
