@@ -76,14 +76,11 @@ def main() -> None:
     stages = ", ".join(
         f"{k.removeprefix('stage_')} {v:.0%}" for k, v in result.row().items() if k.startswith("stage_")
     )
-    if not (tmp / "README.md").is_file():  # saved before policies carried their card: write it now
-        from lerobot_o2o.rl.model_card import model_card
+    from lerobot_o2o.rl.model_card import model_card  # the card, from the run's own logs
 
-        rows = [json.loads(line) for line in (run / "eval.jsonl").read_text().splitlines()]
-        origin = (
-            json.loads((run / "provenance.json").read_text())[0] if (run / "provenance.json").exists() else {}
-        )
-        (tmp / "README.md").write_text(model_card(config, rows, origin))
+    rows = [json.loads(line) for line in (run / "eval.jsonl").read_text().splitlines()]
+    origin = json.loads((run / "provenance.json").read_text()) if (run / "provenance.json").exists() else []
+    (tmp / "README.md").write_text(model_card(config, rows, origin))
     card = (tmp / "README.md").read_text()
     card += (
         "\n## Evaluation of the shipped policy\n\n"

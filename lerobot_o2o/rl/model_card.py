@@ -8,8 +8,9 @@ from typing import Any
 STAGES_HELP = "the share of evaluation episodes that reached each stage at some step; docs/method.md"
 
 
-def model_card(config: dict[str, Any], rows: list[dict[str, Any]], provenance: dict[str, Any]) -> str:
-    """Markdown with Hub front matter from the run's resolved config, its eval rows and its provenance."""
+def model_card(config: dict[str, Any], rows: list[dict[str, Any]], provenance: list[dict[str, Any]]) -> str:
+    """Markdown with Hub front matter from the run's resolved config, its eval rows and its provenance (the
+    entries of its ``provenance.json``: one per process that trained it)."""
     policy, task = config["policy"], config["task"]
     obs = "pixels" if policy.get("encoder_path") else "state"
     last = rows[-1] if rows else {}
@@ -76,12 +77,18 @@ def model_card(config: dict[str, Any], rows: list[dict[str, Any]], provenance: d
         "",
         f"Seed {config['seed']}; the full resolved config is `train_config.json` beside the run's results. "
         + (
-            f"Package {provenance.get('package_version')}, commit `{provenance.get('git_commit')}`"
-            + (" (with uncommitted changes)" if provenance.get("git_dirty") else "")
-            + "."
-            if provenance.get("git_commit")
-            else "The code's commit was not recorded with this run."
+            " ".join(_origin(entry) for entry in provenance)
+            or "The code's commit was not recorded with this run."
         ),
         "",
     ]
     return "\n".join(lines)
+
+
+def _origin(entry: dict[str, Any]) -> str:
+    commit = entry.get("git_commit") or "an unrecorded commit"
+    dirty = " (with uncommitted changes)" if entry.get("git_dirty") else ""
+    return (
+        f"From online step {entry.get('from_env_step', 0)}: package {entry.get('package_version')}, "
+        f"commit `{commit}`{dirty}."
+    )

@@ -522,7 +522,9 @@ class Trainer:
         tmp = partial_path(final)
         shutil.rmtree(tmp, ignore_errors=True)
         self._save_policy(tmp)
-        card = model_card(resolved_config(self.cfg), self.eval_rows, provenance())
+        origin = self.out / "provenance.json"
+        entries = json.loads(origin.read_text()) if origin.is_file() else []
+        card = model_card(resolved_config(self.cfg), self.eval_rows, entries)
         (tmp / "README.md").write_text(card)
         replace_dir(tmp, final)
         return final
