@@ -161,13 +161,17 @@ def changed_fields(then: dict[str, Any], now: dict[str, Any], prefix: str = "") 
     return out
 
 
+# dict-valued fields whose keys are data (feature names, an encoder's own config), not config fields
+FREE_FORM = frozenset({"encoder_config", "input_features", "output_features", "normalization_mapping"})
+
+
 def missing_fields(config: dict[str, Any], defaults: dict[str, Any], prefix: str = "") -> list[str]:
     """The dotted fields of ``defaults`` that ``config`` lacks (a checkpoint older than those fields)."""
     out = []
     for key, default in defaults.items():
         if key not in config:
             out.append(f"{prefix}{key}")
-        elif isinstance(default, dict) and isinstance(config[key], dict) and key != "encoder_config":
+        elif isinstance(default, dict) and isinstance(config[key], dict) and key not in FREE_FORM:
             out += missing_fields(config[key], default, f"{prefix}{key}.")
     return out
 
