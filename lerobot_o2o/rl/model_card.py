@@ -8,10 +8,13 @@ from typing import Any
 STAGES_HELP = "the share of evaluation episodes that reached each stage at some step; docs/method.md"
 
 
-def model_card(config: dict[str, Any], rows: list[dict[str, Any]], provenance: list[dict[str, Any]]) -> str:
+def model_card(
+    config: dict[str, Any], rows: list[dict[str, Any]], provenance: list[dict[str, Any]] | dict[str, Any]
+) -> str:
     """Markdown with Hub front matter from the run's resolved config, its eval rows and its provenance (the
     entries of its ``provenance.json``: one per process that trained it)."""
     policy, task = config["policy"], config["task"]
+    provenance = [provenance] if isinstance(provenance, dict) else provenance  # (one entry, as it once was)
     obs = "pixels" if policy.get("encoder_path") else "state"
     last = rows[-1] if rows else {}
     offline = next((r for r in rows if r["env_step"] == 0), None)
