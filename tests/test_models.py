@@ -30,3 +30,22 @@ def test_a_shipped_policy_runs_in_lerobot_eval_and_succeeds(model, tmp_path):
     obs = ("--env.obs_type=state",) if config.get("encoder_path") is None else ()
     overall = run_lerobot_eval(model, task, tmp_path, episodes=3, seed=100_000, extra_args=obs)
     assert overall["n_episodes"] == 3 and overall["pc_success"] >= 66  # 2 of 3 at least (99% on 100)
+
+
+def test_the_readmes_python_example_runs_a_shipped_policy():
+    # the README's "load it in Python" block, exactly as a user would paste it
+    import re
+    import subprocess
+    import sys
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", readme, re.S).group(1)
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).parents[1],
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "success: True" in proc.stdout
