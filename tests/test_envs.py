@@ -247,8 +247,9 @@ def test_episodes_evaluated_side_by_side_equal_one_at_a_time():
 
 
 def test_the_rig_shows_the_block_and_the_goal_at_reset():
-    # the shipped rig's floor (benchmarks/visibility.py measures it over every demo frame): at reset the
-    # fixed global view shows the block and the goal marker, and the goal view the goal at its centre
+    # the shipped rig's floor (benchmarks/visibility.py measures it over every demo frame: block and goal
+    # >= 40 px, visible in >= 94% of frames): at reset the fixed global view shows the block and the goal
+    # marker, and the goal view the goal at its centre; the paper's rig shows the goal far smaller
     from lerobot_o2o.envs.visibility import Visibility
 
     for task in ("push", "pick_and_place"):
@@ -256,8 +257,37 @@ def test_the_rig_shows_the_block_and_the_goal_at_reset():
         env.reset(seed=0)
         seen = Visibility(env)
         global_view, goal_view = seen.pixels("global"), seen.pixels("goal")
-        assert global_view["block"] >= 30 and global_view["goal"] >= 10, (task, global_view)
+        assert global_view["block"] >= 40 and global_view["goal"] >= 40, (task, global_view)
+        assert global_view["goal_sphere"] > 0  # the goal's height still shows, beside the disc
         assert goal_view["goal"] >= 40 and goal_view["block"] >= 30, (task, goal_view)
         assert seen.pixels("wrist")["gripper"] >= 500  # the fingers fill the hand-eye view
         seen.close()
         env.close()
+        paper = O2OFetchEnv(task, image_size=100, camera_rig="paper")
+        paper.reset(seed=0)
+        seen = Visibility(paper)
+        assert seen.pixels("global")["goal"] < global_view["goal"] / 2
+        seen.close()
+        paper.close()
+
+
+def test_the_rig_changes_pixels_only():
+    # markers are sites: the same actions give the same states under every rig, and the frames differ
+    from lerobot_o2o.envs.cameras import RIGS
+
+    trajectories, frames = {}, {}
+    for rig in RIGS:
+        env = O2OFetchEnv("pick_and_place", image_size=64, camera_rig=rig)
+        obs, _ = env.reset(seed=3)
+        frames[rig] = obs["pixels"]["global"]
+        rng = np.random.default_rng(0)
+        states = []
+        for _ in range(20):
+            obs, *_ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+            states.append(np.concatenate([env.state.agent_pos, env.state.environment_state]))
+        trajectories[rig] = np.stack(states)
+        env.close()
+    assert np.array_equal(trajectories["paper"], trajectories["workspace"])
+    assert not np.array_equal(frames["paper"], frames["workspace"])
+    with pytest.raises(ValueError, match="unknown camera rig 'side': choose one of paper, workspace"):
+        O2OFetchEnv("reach", camera_rig="side")

@@ -143,3 +143,38 @@ def test_a_damaged_dataset_names_the_file(user_dataset, tmp_path, capsys):
     parquet.write_bytes(parquet.read_bytes()[: parquet.stat().st_size // 2])  # truncated
     args = [f"--config_path={RECIPE}", f"--dataset.root={broken}"]
     _fails(capsys, args, tmp_path / "run", f"{parquet} is not a readable parquet file")
+
+
+def test_pixels_from_another_camera_rig_are_refused(tmp_path, capsys):
+    # a dataset recorded before the workspace rig (its recording note names no rig: the paper's), or an
+    # encoder pretrained on such frames, would show the policy other views than the env renders
+    import json
+
+    from lerobot_o2o.encoders.checkpoint import save_encoder
+    from lerobot_o2o.encoders.config import CurlConfig
+    from lerobot_o2o.encoders.model import PixelEncoder
+
+    old = tmp_path / "reach_old_rig"
+    shutil.copytree(ROOT / "datasets" / "reach_expert", old)
+    note = old / "meta" / "o2o_recording.json"
+    info = json.loads(note.read_text())
+    info["spec"].pop("camera_rig", None)
+    note.write_text(json.dumps(info))
+    encoder = tmp_path / "encoder"
+    curl = CurlConfig(num_filters=4, feature_dim=16, updates=0, camera_rig="workspace")
+    save_encoder(PixelEncoder(curl), curl, encoder)
+    pixels = [f"--config_path={ROOT / 'configs' / 'o2o' / 'reach.json'}", f"--policy.encoder_path={encoder}"]
+    _fails(
+        capsys,
+        [*pixels, f"--dataset.root={old}"],
+        tmp_path / "run",
+        "was rendered with the 'paper' camera rig, the env renders 'workspace': re-record it",
+    )
+    curl.camera_rig = "paper"
+    save_encoder(PixelEncoder(curl), curl, encoder)
+    _fails(
+        capsys,
+        [*pixels, f"--dataset.root={ROOT / 'datasets' / 'reach_expert'}"],
+        tmp_path / "run",
+        "the encoder was pretrained on frames of the 'paper' camera rig",
+    )

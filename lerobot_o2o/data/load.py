@@ -75,6 +75,33 @@ def check_dataset_task(dataset, task: str) -> None:
         )
 
 
+def dataset_camera_rig(dataset) -> str | None:
+    """The camera rig (envs/cameras.py RIGS) a dataset's frames were rendered with: from lerobot-o2o-record's
+    note; a note from before rigs existed means the first one ("paper"); no note (a dataset made some other
+    way): None, unknown."""
+    note = Path(dataset.root) / RECORDING_INFO
+    if not note.is_file():
+        return None
+    return json.loads(note.read_text()).get("spec", {}).get("camera_rig", "paper")
+
+
+def check_dataset_rig(dataset, camera_rig: str, encoder_rig: str | None) -> None:
+    """A pixel run renders ``camera_rig``: its demos and its encoder must have seen the same views."""
+    recorded = dataset_camera_rig(dataset)
+    if recorded is not None and recorded != camera_rig:
+        raise ConfigError(
+            f"dataset {dataset.repo_id!r} ({dataset.root}) was rendered with the {recorded!r} camera rig, the env "
+            f"renders {camera_rig!r}: re-record it (lerobot-o2o-record --task=... --overwrite=true "
+            f"--dataset.root={dataset.root}) and pretrain its encoder again, or pass --camera_rig={recorded}"
+        )
+    if encoder_rig is not None and encoder_rig != camera_rig:
+        raise ConfigError(
+            f"the encoder was pretrained on frames of the {encoder_rig!r} camera rig, the env renders "
+            f"{camera_rig!r}: pretrain it again on a dataset of this rig (lerobot-o2o-pretrain), or pass "
+            f"--camera_rig={encoder_rig}"
+        )
+
+
 def check_env_shapes(dataset, task: str, state_keys: list[str]) -> None:
     """The dataset's low-dimensional features have the shapes the task's env gives (a Push dataset on Reach,
     or another robot's data, fails here rather than after minutes of training)."""

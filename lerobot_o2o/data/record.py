@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lerobot_o2o.envs import CAMERA_NAMES, TASKS, O2OFetchEnv, check_cameras, check_task
+from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS, RENDER_FPS
 from lerobot_o2o.errors import ConfigError, O2OError, OutputExistsError
 from lerobot_o2o.utils.io import partial_path, replace_dir
@@ -54,12 +55,14 @@ class RecordingSpec:
     seed: int = 0  # episode k (counting attempts) is reset with seed + k
     cameras: list[str] = field(default_factory=lambda: list(CAMERA_NAMES))
     image_size: int = 100  # square render size; CURL crops 84 from it
+    camera_rig: str = DEFAULT_RIG  # envs/cameras.py RIGS (written to the recording note; training checks it)
     multisampling: bool = False  # MSAA 4x (~2x render cost)
     max_attempts: int | None = None  # give up after this many episodes (default: 3 * num_episodes + 10)
 
     def __post_init__(self):
         check_task(self.task)
         self.cameras = list(check_cameras(self.cameras))
+        check_rig(self.camera_rig)
         if self.mode not in ("expert", "non_expert"):
             raise ConfigError(f"unknown mode {self.mode!r}: choose --mode=expert or --mode=non_expert")
         if self.num_episodes < 1:
@@ -167,7 +170,11 @@ def record(spec: RecordingSpec, repo_id: str, root: str | Path, overwrite: bool 
 
     start = time.perf_counter()
     env = O2OFetchEnv(
-        spec.task, cameras=spec.cameras, image_size=spec.image_size, multisampling=spec.multisampling
+        spec.task,
+        cameras=spec.cameras,
+        image_size=spec.image_size,
+        multisampling=spec.multisampling,
+        camera_rig=spec.camera_rig,
     )
     expert = make_expert(spec.task, spec.mode, seed=spec.seed)
     dataset = LeRobotDataset.create(

@@ -24,6 +24,9 @@ class CurlConfig:
     # ["global", "wrist"] is the no-GSI ablation (no goal-aware camera).
     cameras: list[str] = field(default_factory=lambda: list(CAMERA_NAMES))
     image_size: int = 100  # square size of the images the encoder is given (the rendered / recorded size)
+    # The camera rig (envs/cameras.py RIGS) of the frames it was pretrained on: lerobot-o2o-pretrain sets it
+    # from the dataset's recording note; a policy on this encoder acts in an env with that rig. None: unknown.
+    camera_rig: str | None = None
     crop_size: int = 84  # square crop fed to the CNN: random during pretraining, centred at inference
     # Random crops (pretraining and RL's augmentation) stay within this many pixels of the centred crop on
     # each axis; None: anywhere in the image (CURL/FERM: up to +-8 px for 100 -> 84). A crop-invariant

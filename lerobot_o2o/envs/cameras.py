@@ -1,11 +1,15 @@
 """The three-camera rig added to the stock Fetch models, without touching installed files.
 
-* ``global`` — a fixed world camera in front of the table, looking back at the robot: the whole
-  workspace (table, block, goal marker, arm) in one view.
+* ``global`` — a fixed world camera: under the default ``workspace`` rig, low at the front-left corner of
+  the table and framed on where blocks and goals are sampled; under the ``paper`` rig, in front of the
+  table looking back at the robot, with the whole table and arm in view (:data:`RIGS`).
 * ``wrist`` — a hand-eye camera attached to ``robot0:gripper_link``, behind the palm and looking along
   the fingers: it moves with the gripper and sees the fingers and whatever is between them.
 * ``goal`` — the goal-aware (GSI) view: a world camera re-aimed at each episode's goal, from the side of
   the table the goal is on, so the goal marker and whatever arrives there are in view.
+
+The goal marker is drawn as the rig says: the stock 2 cm sphere at the goal and, under ``workspace``, a disc
+of the success radius (5 cm) on the table under it. Markers are sites, so physics never sees them.
 
 Cameras are added to an :class:`mujoco.MjSpec` parsed from the installed XML (includes and meshes
 resolve relative to it). They are appended after the stock cameras and refer to nothing by index, so
@@ -21,11 +25,44 @@ import numpy as np
 
 CAMERA_NAMES = ("global", "wrist", "goal")
 CAMERA_PREFIX = "o2o_"  # model-level names, so they cannot clash with the stock cameras
+GOAL_DISC = CAMERA_PREFIX + "goal_disc"  # the drawn goal region on the table (a site: no physics)
+TABLE_TOP_Z = 0.4  # the stock table's top surface (body at z 0.2, half-height 0.2)
 
-# Placements chosen by looking at renders (docs/cameras_*.png).
-GLOBAL_EYE = np.array([2.05, 0.75, 1.05])  # beyond the far edge of the table, above it
-GLOBAL_TARGET = np.array([1.15, 0.75, 0.45])  # table centre, pulled towards the robot
-GLOBAL_FOVY = 50.0
+
+@dataclass(frozen=True)
+class Rig:
+    """What the views show: the global camera's placement and the goal marker as drawn.
+
+    The markers are sites (drawn, never collided with), so physics, experts and true-state runs are the same
+    under every rig; only the pixels differ.
+    """
+
+    name: str
+    global_eye: tuple[float, float, float]  # world position of the fixed global camera
+    global_target: tuple[float, float, float]  # the point it looks at
+    global_fovy: float  # its vertical field of view, degrees
+    goal_sphere_radius: float  # the stock goal marker (a red sphere at the goal); stock 0.02 m
+    goal_disc_radius: float  # 0: none; else a flat disc of this radius on the table under the goal
+
+
+RIGS: dict[str, Rig] = {
+    # The first rig, which every pixel result before `workspace` was measured with (docs/cameras_*.png): the
+    # whole table and the arm in the global view, the stock 2 cm goal sphere.
+    "paper": Rig("paper", (2.05, 0.75, 1.05), (1.15, 0.75, 0.45), 50.0, 0.02, 0.0),
+    # Chosen by measurement (benchmarks/visibility.py, docs/benchmarks.md "Camera rig"): the global view
+    # framed on where blocks and goals are sampled, low and from the front-left of the table, so the gripper
+    # above the block rarely hides it; the success region (5 cm around the goal) drawn as a disc on the table
+    # under the goal, so the goal's x, y show in every view even while the sphere is hidden.
+    "workspace": Rig("workspace", (1.85, 0.10, 0.85), (1.32, 0.75, 0.48), 36.0, 0.02, 0.05),
+}
+DEFAULT_RIG = "workspace"
+
+
+def check_rig(name: str) -> Rig:
+    if name not in RIGS:
+        raise ValueError(f"unknown camera rig {name!r}: choose one of {', '.join(RIGS)}")
+    return RIGS[name]
+
 
 # Wrist camera in the gripper_link frame: +x points out along the fingers (down in the world, since
 # the gripper's orientation is fixed), so the camera sits behind the palm (-x) and slightly off-axis
@@ -83,11 +120,29 @@ def goal_camera_pose(goal: np.ndarray) -> CameraPose:
     return look_at(goal + offset, goal)
 
 
-def add_cameras(spec: mujoco.MjSpec) -> None:
-    """Add the three cameras to a parsed Fetch model (and hide the debug geoms they would see)."""
+def add_cameras(spec: mujoco.MjSpec, rig: Rig) -> None:
+    """Add the three cameras and the rig's goal markers to a parsed Fetch model (and hide the debug geoms
+    the cameras would see)."""
     hide_mocap_markers(spec)
-    pose = look_at(GLOBAL_EYE, GLOBAL_TARGET)
-    spec.worldbody.add_camera(name=CAMERA_PREFIX + "global", pos=pose.pos, quat=pose.quat, fovy=GLOBAL_FOVY)
+    pose = look_at(np.array(rig.global_eye), np.array(rig.global_target))
+    spec.worldbody.add_camera(
+        name=CAMERA_PREFIX + "global", pos=pose.pos, quat=pose.quat, fovy=rig.global_fovy
+    )
+    goal = spec.site("target0")
+    if goal is not None:
+        goal.size = [rig.goal_sphere_radius] * 3
+    if rig.goal_disc_radius > 0:
+        # Moved under the goal after every reset by `place_goal_disc`; same red as the stock marker. On a
+        # body of its own appended last, so the stock sites keep their indices (the stock env offsets the
+        # goal marker by site 0's body position).
+        body = spec.worldbody.add_body(name=GOAL_DISC)
+        body.add_site(
+            name=GOAL_DISC,
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[rig.goal_disc_radius, 0.001, 0],
+            pos=[1.3, 0.75, TABLE_TOP_Z + 0.001],
+            rgba=[1, 0, 0, 1],
+        )
 
     gripper = spec.body("robot0:gripper_link")
     if gripper is None:
@@ -118,6 +173,13 @@ def hide_mocap_markers(spec: mujoco.MjSpec) -> None:
 
 def camera_id(model: mujoco.MjModel, camera: str) -> int:
     return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_PREFIX + camera)
+
+
+def place_goal_disc(model: mujoco.MjModel, goal: np.ndarray) -> None:
+    """Put the rig's goal disc (if any) on the table under the goal: its x, y with the table's height."""
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, GOAL_DISC)
+    if site >= 0:
+        model.site_pos[site] = [goal[0], goal[1], TABLE_TOP_Z + 0.001]
 
 
 def aim_goal_camera(model: mujoco.MjModel, goal: np.ndarray) -> None:

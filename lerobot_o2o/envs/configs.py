@@ -9,6 +9,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
 from lerobot_o2o.envs import CAMERA_NAMES, GYM_NAMESPACE, check_cameras, check_task, gym_id
+from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS, OBS_TYPES, RENDER_FPS
 
 
@@ -22,6 +23,7 @@ class O2OFetchEnvConfig(EnvConfig):
         default_factory=lambda: list(CAMERA_NAMES)
     )  # global,wrist for the no-GSI ablation
     image_size: int = 100  # square render size; CURL/FERM render 100 and crop 84
+    camera_rig: str = DEFAULT_RIG  # envs/cameras.py RIGS: where the global camera is, how the goal is drawn
     multisampling: bool = False  # MSAA 4x: smoother edges, ~2x the render cost
     # or "state": agent_pos + block/goal xyz (+ the block's rotation and velocities), nothing rendered; "pixels_agent_pos_env_state": both (a
     # diagnostic for policies trained with privileged_environment_state; the trainer also collects it for
@@ -42,6 +44,7 @@ class O2OFetchEnvConfig(EnvConfig):
 
     def __post_init__(self):
         check_task(self.task)
+        check_rig(self.camera_rig)
         self.cameras = list(check_cameras(self.cameras))
         if self.obs_type not in OBS_TYPES:
             raise ValueError(f"unknown obs_type {self.obs_type!r}: choose one of {', '.join(OBS_TYPES)}")
@@ -67,6 +70,7 @@ class O2OFetchEnvConfig(EnvConfig):
         return {
             "cameras": tuple(self.cameras),
             "image_size": self.image_size,
+            "camera_rig": self.camera_rig,
             "multisampling": self.multisampling,
             "obs_type": self.obs_type,
             "render_mode": self.render_mode,

@@ -33,7 +33,7 @@ from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlace
 from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
 from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
 
-from lerobot_o2o.envs import cameras as rig
+from lerobot_o2o.envs import cameras as cams
 from lerobot_o2o.envs.state import FetchState, environment_state_names
 
 MAX_EPISODE_STEPS = 50  # the stock Fetch horizon (2 s at 25 Hz)
@@ -76,10 +76,10 @@ def check_task(task: str) -> TaskSpec:
 
 def check_cameras(cameras: Sequence[str]) -> tuple[str, ...]:
     cameras = tuple(cameras)
-    unknown = [c for c in cameras if c not in rig.CAMERA_NAMES]
+    unknown = [c for c in cameras if c not in cams.CAMERA_NAMES]
     if unknown or not cameras or len(set(cameras)) != len(cameras):
         raise ValueError(
-            f"invalid cameras {list(cameras)}: use distinct names from {list(rig.CAMERA_NAMES)} "
+            f"invalid cameras {list(cameras)}: use distinct names from {list(cams.CAMERA_NAMES)} "
             "(e.g. global,wrist for the no-GSI ablation)"
         )
     return cameras
@@ -91,7 +91,7 @@ def _with_camera_rig(stock_env: type) -> type:
     def _initialize_simulation(self) -> None:
         # Same as MujocoRobotEnv._initialize_simulation, but through MjSpec so cameras can be added.
         spec = mujoco.MjSpec.from_file(self.fullpath)
-        rig.add_cameras(spec)
+        cams.add_cameras(spec, self._o2o_rig)
         self.model = spec.compile()
         self.model.vis.quality.offsamples = 4 if self._o2o_multisampling else 0
         self.data = self._mujoco.MjData(self.model)
@@ -103,8 +103,9 @@ def _with_camera_rig(stock_env: type) -> type:
         self.initial_qpos = np.copy(self.data.qpos)
         self.initial_qvel = np.copy(self.data.qvel)
 
-    def __init__(self, image_size: int, multisampling: bool, **kwargs) -> None:
+    def __init__(self, image_size: int, multisampling: bool, camera_rig: cams.Rig, **kwargs) -> None:
         # Read by _initialize_simulation, which the stock __init__ calls.
+        self._o2o_rig = camera_rig
         self._o2o_image_size = image_size
         self._o2o_multisampling = multisampling
         stock_env.__init__(self, **kwargs)
@@ -124,11 +125,12 @@ class O2OFetchEnv(gym.Env):
     def __init__(
         self,
         task: str = "reach",
-        cameras: Sequence[str] = rig.CAMERA_NAMES,
+        cameras: Sequence[str] = cams.CAMERA_NAMES,
         image_size: int = 100,
         multisampling: bool = False,
         obs_type: str = "pixels_agent_pos",
         render_mode: str | None = "rgb_array",
+        camera_rig: str = cams.DEFAULT_RIG,
     ):
         self.task_spec = check_task(task)
         self.task_name = task
@@ -141,6 +143,7 @@ class O2OFetchEnv(gym.Env):
             raise ValueError(f"unknown obs_type {obs_type!r}: choose one of {', '.join(OBS_TYPES)}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r} is not supported: use 'rgb_array' (headless)")
+        self.rig = cams.check_rig(camera_rig)
         self.image_size = image_size
         self.multisampling = multisampling
         self.obs_type = obs_type
@@ -149,9 +152,9 @@ class O2OFetchEnv(gym.Env):
         self.task = task
         self.task_description = self.task_spec.description
 
-        self.sim = _RIGGED[task](image_size=image_size, multisampling=multisampling)
+        self.sim = _RIGGED[task](image_size=image_size, multisampling=multisampling, camera_rig=self.rig)
         self._renderer: mujoco.Renderer | None = None  # made lazily: no GL context before a fork
-        self._camera_ids = {c: rig.camera_id(self.sim.model, c) for c in rig.CAMERA_NAMES}
+        self._camera_ids = {c: cams.camera_id(self.sim.model, c) for c in cams.CAMERA_NAMES}
 
         agent_pos = spaces.Box(-np.inf, np.inf, (10,), dtype=np.float32)
         env_state_dim = len(self.task_spec.environment_state_names)
@@ -244,7 +247,8 @@ class O2OFetchEnv(gym.Env):
 
     def _move_goal_marker_and_camera(self) -> None:
         # The stock env moves the goal marker only in _render_callback (which also runs mj_forward).
-        rig.aim_goal_camera(self.sim.model, self.sim.goal)
+        cams.aim_goal_camera(self.sim.model, self.sim.goal)
+        cams.place_goal_disc(self.sim.model, self.sim.goal)
         self.sim._render_callback()
 
     def _info(self, is_success: bool) -> dict[str, Any]:

@@ -2,7 +2,7 @@
 
 A pixel policy can use only what its views show. :class:`Visibility` renders one camera's segmentation
 image (which object each pixel shows) and counts the pixels of the block (``object0``), the goal marker
-(the ``target0`` site) and the gripper (its link and both fingers); ``benchmarks/visibility.py`` runs it over
+(the ``target0`` site and the rig's goal disc) and the gripper (its link and both fingers); ``benchmarks/visibility.py`` runs it over
 the frames of the shipped demos.
 """
 
@@ -11,7 +11,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-OBJECTS = ("block", "goal", "gripper")
+from lerobot_o2o.envs.cameras import GOAL_DISC
+
+OBJECTS = ("block", "goal", "goal_sphere", "gripper")
 
 
 class Visibility:
@@ -35,19 +37,24 @@ class Visibility:
             )
         }
         self._gripper = np.array([i for i in range(model.ngeom) if model.geom_bodyid[i] in gripper_bodies])
-        self._goal = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "target0")
+        # the goal marker as the rig draws it: the stock sphere and, where the rig has one, the table disc
+        self._goal = np.array(
+            [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("target0", GOAL_DISC)]
+        )
 
     def pixels(self, camera: str) -> dict[str, int]:
-        """{"block", "goal", "gripper"}: the pixels each covers in ``camera``'s view now (unoccluded)."""
+        """{"block", "goal", "goal_sphere", "gripper"}: the pixels each covers in ``camera``'s view now
+        (unoccluded); "goal" is the whole marker (sphere and disc), "goal_sphere" the sphere alone."""
         sim = self.env.sim
         mujoco.mj_kinematics(sim.model, sim.data)  # as render_camera: draw where the observation says
         self._renderer.update_scene(sim.data, camera=self.env._camera_ids[camera])
         seg = self._renderer.render()  # (H, W, 2): object id, object type
         ids, types = seg[..., 0], seg[..., 1]
-        geoms = types == mujoco.mjtObj.mjOBJ_GEOM
+        geoms, sites = types == mujoco.mjtObj.mjOBJ_GEOM, types == mujoco.mjtObj.mjOBJ_SITE
         return {
             "block": int((geoms & (ids == self._block)).sum()) if self._block >= 0 else 0,
-            "goal": int(((types == mujoco.mjtObj.mjOBJ_SITE) & (ids == self._goal)).sum()),
+            "goal": int((sites & np.isin(ids, self._goal[self._goal >= 0])).sum()),
+            "goal_sphere": int((sites & (ids == self._goal[0])).sum()),  # the goal's height is only here
             "gripper": int((geoms & np.isin(ids, self._gripper)).sum()),
         }
 

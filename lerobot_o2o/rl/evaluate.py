@@ -13,19 +13,32 @@ from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
 from lerobot_o2o.envs.stages import StageTracker
 
 
-def make_policy_env(task: str, policy_config, image_size: int | None = None, environment_state: bool = False):
+def make_policy_env(
+    task: str,
+    policy_config,
+    image_size: int | None = None,
+    environment_state: bool = False,
+    camera_rig: str | None = None,
+):
     """The task env a policy acts in (its cameras, or state observations), with Fetch's 50-step time limit:
     built directly, the env never truncates by itself (gym.make adds the limit for registered ids), and
     episodes must end like the demos' do. ``environment_state`` adds the true block/goal xyz beside the
-    pixels (for a critic that reads them; the actor never does)."""
+    pixels (for a critic that reads them; the actor never does). ``camera_rig``: None renders the rig the
+    policy's encoder was pretrained on (the default rig when it does not say)."""
     from gymnasium.wrappers import TimeLimit
 
     from lerobot_o2o.envs import O2OFetchEnv
+    from lerobot_o2o.envs.cameras import DEFAULT_RIG
 
     if policy_config.uses_pixels:
         cameras = [k.removeprefix("observation.images.") for k in policy_config.camera_keys]
         obs_type = "pixels_agent_pos_env_state" if environment_state else "pixels_agent_pos"
-        env = O2OFetchEnv(task, cameras=cameras, image_size=image_size, obs_type=obs_type)
+        if camera_rig is None:
+            encoder = getattr(policy_config, "encoder_config", None) or {}
+            camera_rig = encoder.get("camera_rig") or DEFAULT_RIG
+        env = O2OFetchEnv(
+            task, cameras=cameras, image_size=image_size, obs_type=obs_type, camera_rig=camera_rig
+        )
     else:
         env = O2OFetchEnv(task, obs_type="state")
     return TimeLimit(env, MAX_EPISODE_STEPS)

@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from lerobot.configs import PreTrainedConfig
 
+from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
 from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
 from lerobot_o2o.errors import ConfigError, InputNotFoundError, OutputExistsError
 from lerobot_o2o.policies.feature_policy import STATE_KEYS
@@ -86,6 +87,9 @@ class TrainConfig:
     # online is N_off + env steps, so D_trans is a number of env steps whatever this is.
     updates_per_step: int = 1
     seed: int = 0  # seeds torch, numpy, python and the env resets
+    # The camera rig the env renders from pixels (envs/cameras.py RIGS; unused from true state): the dataset
+    # and the encoder must come from the same rig, else the run stops before any work.
+    camera_rig: str = DEFAULT_RIG
     eval: EvalConfig = field(default_factory=EvalConfig)
     # env steps between checkpoints online; updates between them offline (a pixel fine-tune's offline phase
     # is ~25 min on CPU: a kill there must not lose it); and one at the end of the offline phase
@@ -113,6 +117,7 @@ class TrainConfig:
         from lerobot_o2o.envs import check_task
 
         check_task(self.task)
+        check_rig(self.camera_rig)
         self.policy.push_to_hub = False  # pushing is explicit (lerobot-o2o-hub / push_to_hub on the policy)
         at_least = {
             "online_steps": 0,
@@ -165,7 +170,12 @@ class Trainer:
     def __init__(self, cfg: TrainConfig):
         from lerobot.utils.feature_utils import dataset_to_policy_features
 
-        from lerobot_o2o.data.load import check_dataset_task, check_env_shapes, open_dataset
+        from lerobot_o2o.data.load import (
+            check_dataset_rig,
+            check_dataset_task,
+            check_env_shapes,
+            open_dataset,
+        )
         from lerobot_o2o.policies import make_pre_post_processors, policy_class
         from lerobot_o2o.rl.observations import Featurizer
 
@@ -188,6 +198,7 @@ class Trainer:
                     f"(it has {sorted(k for k in features if k.startswith('observation.images.'))}): pass "
                     "an encoder pretrained on this dataset's cameras (lerobot-o2o-pretrain)"
                 )
+            check_dataset_rig(self.dataset, cfg.camera_rig, self._encoder_rig(pcfg))
             keep += ["observation.state"] if pcfg.use_agent_pos else []
             if pcfg.reads_environment_state:
                 if "observation.environment_state" not in features:
@@ -254,11 +265,20 @@ class Trainer:
 
         return list(load_encoder_config(pcfg.encoder_path).cameras)  # the weights load once, in the policy
 
+    @staticmethod
+    def _encoder_rig(pcfg) -> str | None:
+        """The camera rig of the frames the policy's encoder was pretrained on (None: not recorded)."""
+        if pcfg.encoder_config is not None:
+            return pcfg.encoder_config.get("camera_rig")
+        from lerobot_o2o.encoders.checkpoint import load_encoder_config
+
+        return load_encoder_config(pcfg.encoder_path).camera_rig
+
     def _make_env(self):
         """The task env, at the dataset's image size (see ``make_policy_env``)."""
         pcfg = self.cfg.policy
         size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0] if pcfg.uses_pixels else None
-        return make_policy_env(self.cfg.task, pcfg, size, pcfg.reads_environment_state)
+        return make_policy_env(self.cfg.task, pcfg, size, pcfg.reads_environment_state, self.cfg.camera_rig)
 
     def _hindsight(self) -> Hindsight | None:
         """HER's relabelling spec from the policy's config (``her_ratio``), rewards from the env's own

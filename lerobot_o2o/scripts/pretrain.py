@@ -71,12 +71,13 @@ class PretrainConfig:
 def run(cfg: PretrainConfig) -> Path:
     import torch
 
-    from lerobot_o2o.data.load import open_dataset
+    from lerobot_o2o.data.load import dataset_camera_rig, open_dataset
     from lerobot_o2o.encoders.dataset import load_frames
     from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
 
     check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything
     dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
+    cfg.curl.camera_rig = dataset_camera_rig(dataset)  # what the frames show; the trainer checks it
     frames = load_frames(dataset, cfg.curl.cameras, cfg.curl.image_size)
     actions = None if frames.action is None else torch.from_numpy(frames.action)
     env_state = None if frames.environment_state is None else torch.from_numpy(frames.environment_state)

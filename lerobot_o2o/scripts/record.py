@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_o2o.envs import CAMERA_NAMES, check_cameras, check_task
+from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
 from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.scripts.cli import run_cli
 
@@ -40,6 +41,7 @@ class RecordConfig:
     seed: int = 0  # episode attempt k is reset with seed + k
     cameras: list[str] = field(default_factory=lambda: list(CAMERA_NAMES))  # global,wrist = no GSI
     image_size: int = 100  # square render size; must be >= the 84 px crop the encoder takes
+    camera_rig: str = DEFAULT_RIG  # envs/cameras.py RIGS: the global camera's framing and the goal marker
     multisampling: bool = False  # MSAA 4x (smoother edges, ~2x render cost)
     max_attempts: int | None = None  # give up after this many episodes (default 3 * num_episodes + 10)
     overwrite: bool = False  # replace an existing dataset folder (atomically, once the new one is complete)
@@ -48,6 +50,7 @@ class RecordConfig:
     def __post_init__(self):
         check_task(self.task)
         self.cameras = list(check_cameras(self.cameras))
+        check_rig(self.camera_rig)
         if self.image_size < CROP_SIZE:
             raise ConfigError(
                 f"image_size={self.image_size} is below the encoder's {CROP_SIZE} px random crop: "
@@ -73,6 +76,7 @@ def run(cfg: RecordConfig):
         seed=cfg.seed,
         cameras=cfg.cameras,
         image_size=cfg.image_size,
+        camera_rig=cfg.camera_rig,
         multisampling=cfg.multisampling,
         max_attempts=cfg.max_attempts,
     )
