@@ -286,6 +286,22 @@ def _stages(evals: list[dict[str, Any] | None], names: list[str]) -> str:
     )
 
 
+def goal_input(cell: Cell) -> str:
+    """How the goal (and any simulator label) reaches a cell's policy: through the cameras only, or also as
+    the true xyz a simulator gives (read from its seeds' resolved configs)."""
+    if cell.obs == "state":
+        return "xyz (state)"
+    policy = next(iter(cell.configs.values()), {}).get("policy", {})
+    notes = ["cameras"]
+    if policy.get("privileged_environment_state"):
+        notes.append("actor reads true xyz (sim)")
+    if policy.get("privileged_critic"):
+        notes.append("critic reads true xyz (sim)")
+    if (policy.get("encoder_config") or {}).get("environment_state_weight", 0) > 0:
+        notes.append("encoder trained on sim xyz")
+    return "; ".join(notes)
+
+
 def experiment_lines(cells: list[Cell]) -> list[str]:
     """The experiment cells, each task and observation mode beside its default O2O cell (the reference)."""
     _, experiments = split_experiments(cells)
@@ -294,16 +310,17 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
     groups = sorted({(c.task, c.obs) for c in experiments}, key=lambda g: (TASKS.index(g[0]), g[1]))
     rows = []
     for task, obs in groups:
-        reference = [c for c in cells if c.task == task and c.obs == obs and c.cell == cell_name("o2o", obs)]
+        references = {cell_name("o2o", obs), cell_name("o2o_demo_rl", obs)}  # the paper's method, the recipe
+        reference = [c for c in cells if c.task == task and c.obs == obs and c.cell in references]
         group = reference + sorted(
             (c for c in experiments if c.task == task and c.obs == obs), key=lambda c: c.cell
         )
         for cell in group:
             m = list(cell.metrics().values())
             start = [x.offline_end_success for x in m if x.offline_end_success is not None]
-            about = "the default (reference)" if cell in reference else load_method(cell.method)["about"]
+            about = "reference" if cell in reference else load_method(cell.method)["about"]
             rows.append(
-                f"| {TASK_TITLES[task]} | `{cell.method}` | {obs} | {len(m)} | "
+                f"| {TASK_TITLES[task]} | `{cell.method}` | {obs} | {goal_input(cell)} | {len(m)} | "
                 f"{summarize(start).percent() if start else '–'} | "
                 f"{summarize([x.steps_to_90 for x in m]).steps()} | "
                 f"{summarize([x.final_success for x in m]).percent()} | "
@@ -311,11 +328,13 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
             )
     return [
         "",
-        "Experiments of this project (not the paper's methods; `configs/experiments/`), beside the default O2O cell: success % at the end of the offline phase, steps to "
-        "90% and final success %, median [min–max] over seeds (metrics as in the table above).",
+        "Experiments of this project (not the paper's methods; `configs/experiments/`), beside the paper's O2O "
+        "and the shipped recipe (`o2o_demo_rl`) as references: success % at the end of the offline phase, steps to "
+        '90% and final success %, median [min–max] over seeds (metrics as in the table above). "goal input": how '
+        "the goal reaches the policy, through the cameras only or also as the simulator's xyz (and where).",
         "",
-        "| task | method | obs | seeds | end of offline | steps to 90% | final | budget | what changes |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | method | obs | goal input | seeds | end of offline | steps to 90% | final | budget | what changes |",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *rows,
     ]
 
