@@ -52,6 +52,13 @@ def check_local_dataset(root: Path) -> None:
             ) from None
 
 
+def recording_spec(dataset) -> dict | None:
+    """What lerobot-o2o-record wrote about how it made the dataset (its ``RecordingSpec``), or None for a
+    dataset made some other way."""
+    note = Path(dataset.root) / RECORDING_INFO
+    return json.loads(note.read_text()).get("spec", {}) if note.is_file() else None
+
+
 def check_dataset_task(dataset, task: str) -> None:
     """One-line errors before any work for a dataset that cannot train ``task``: no rewards, or recorded for
     another task (its task string is another task's, or lerobot-o2o-record's note says so)."""
@@ -61,10 +68,9 @@ def check_dataset_task(dataset, task: str) -> None:
             f"dataset {dataset.repo_id!r} has no 'next.reward' feature (found {sorted(dataset.meta.features)}): "
             "RL needs the reward after each action; record it with lerobot-o2o-record or add the column"
         )
-    recorded = None
-    note = Path(dataset.root) / RECORDING_INFO
-    if note.is_file():
-        recorded = json.loads(note.read_text()).get("spec", {}).get("task")
+    spec = recording_spec(dataset)
+    if spec is not None:
+        recorded = spec.get("task")
     else:
         strings = set(dataset.meta.tasks.index) if dataset.meta.tasks is not None else set()
         recorded = next((name for name, spec in TASKS.items() if spec.description in strings), None)
@@ -79,10 +85,8 @@ def dataset_camera_rig(dataset) -> str | None:
     """The camera rig (envs/cameras.py RIGS) a dataset's frames were rendered with: from lerobot-o2o-record's
     note; a note from before rigs existed means the first one ("paper"); no note (a dataset made some other
     way): None, unknown."""
-    note = Path(dataset.root) / RECORDING_INFO
-    if not note.is_file():
-        return None
-    return json.loads(note.read_text()).get("spec", {}).get("camera_rig", "paper")
+    spec = recording_spec(dataset)
+    return None if spec is None else spec.get("camera_rig", "paper")
 
 
 def check_dataset_rig(dataset, camera_rig: str, encoder_rig: str | None) -> None:

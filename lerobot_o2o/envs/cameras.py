@@ -27,6 +27,7 @@ CAMERA_NAMES = ("global", "wrist", "goal")
 CAMERA_PREFIX = "o2o_"  # model-level names, so they cannot clash with the stock cameras
 GOAL_DISC = CAMERA_PREFIX + "goal_disc"  # the drawn goal region on the table (a site: no physics)
 TABLE_TOP_Z = 0.4  # the stock table's top surface (body at z 0.2, half-height 0.2)
+GOAL_DISC_Z = TABLE_TOP_Z + 0.001  # the disc's centre: its 1 mm half-height just above the table
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,7 @@ def add_cameras(spec: mujoco.MjSpec, rig: Rig) -> None:
             name=GOAL_DISC,
             type=mujoco.mjtGeom.mjGEOM_CYLINDER,
             size=[rig.goal_disc_radius, 0.001, 0],
-            pos=[1.3, 0.75, TABLE_TOP_Z + 0.001],
+            pos=[1.3, 0.75, GOAL_DISC_Z],
             rgba=[1, 0, 0, 1],
         )
 
@@ -179,7 +180,7 @@ def place_goal_disc(model: mujoco.MjModel, goal: np.ndarray) -> None:
     """Put the rig's goal disc (if any) on the table under the goal: its x, y with the table's height."""
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, GOAL_DISC)
     if site >= 0:
-        model.site_pos[site] = [goal[0], goal[1], TABLE_TOP_Z + 0.001]
+        model.site_pos[site] = [goal[0], goal[1], GOAL_DISC_Z]
 
 
 def aim_goal_camera(model: mujoco.MjModel, goal: np.ndarray) -> None:

@@ -38,9 +38,9 @@ class Visibility:
         }
         self._gripper = np.array([i for i in range(model.ngeom) if model.geom_bodyid[i] in gripper_bodies])
         # the goal marker as the rig draws it: the stock sphere and, where the rig has one, the table disc
-        self._goal = np.array(
-            [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("target0", GOAL_DISC)]
-        )
+        self._goal_sphere = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "target0")
+        disc = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, GOAL_DISC)
+        self._goal = np.array([self._goal_sphere] + ([disc] if disc >= 0 else []))
 
     def pixels(self, camera: str) -> dict[str, int]:
         """{"block", "goal", "goal_sphere", "gripper"}: the pixels each covers in ``camera``'s view now
@@ -53,8 +53,8 @@ class Visibility:
         geoms, sites = types == mujoco.mjtObj.mjOBJ_GEOM, types == mujoco.mjtObj.mjOBJ_SITE
         return {
             "block": int((geoms & (ids == self._block)).sum()) if self._block >= 0 else 0,
-            "goal": int((sites & np.isin(ids, self._goal[self._goal >= 0])).sum()),
-            "goal_sphere": int((sites & (ids == self._goal[0])).sum()),  # the goal's height is only here
+            "goal": int((sites & np.isin(ids, self._goal)).sum()),
+            "goal_sphere": int((sites & (ids == self._goal_sphere)).sum()),  # the goal's height is only here
             "gripper": int((geoms & np.isin(ids, self._gripper)).sum()),
         }
 

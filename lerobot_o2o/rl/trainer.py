@@ -190,7 +190,7 @@ class Trainer:
         pcfg = cfg.policy
         features = dataset_to_policy_features(self.dataset.meta.features)
         if pcfg.uses_pixels:
-            keep = [f"observation.images.{c}" for c in self._encoder_cameras(pcfg)]
+            keep = [f"observation.images.{c}" for c in self._encoder_setting(pcfg, "cameras")]
             missing = [k for k in keep if k not in features]
             if missing:
                 raise ConfigError(
@@ -198,7 +198,7 @@ class Trainer:
                     f"(it has {sorted(k for k in features if k.startswith('observation.images.'))}): pass "
                     "an encoder pretrained on this dataset's cameras (lerobot-o2o-pretrain)"
                 )
-            check_dataset_rig(self.dataset, cfg.camera_rig, self._encoder_rig(pcfg))
+            check_dataset_rig(self.dataset, cfg.camera_rig, self._encoder_setting(pcfg, "camera_rig"))
             keep += ["observation.state"] if pcfg.use_agent_pos else []
             if pcfg.reads_environment_state:
                 if "observation.environment_state" not in features:
@@ -257,22 +257,14 @@ class Trainer:
 
     # -- set-up ----------------------------------------------------------------------------------------
     @staticmethod
-    def _encoder_cameras(pcfg) -> list[str]:
-        """The views the policy's encoder was pretrained on (e.g. no goal view for the no-GSI ablation)."""
+    def _encoder_setting(pcfg, name: str):
+        """A field of the policy's encoder config: ``cameras`` (the views it was pretrained on, e.g. no goal
+        view for the no-GSI ablation) or ``camera_rig`` (the rig of those frames; None: not recorded)."""
         if pcfg.encoder_config is not None:
-            return list(pcfg.encoder_config["cameras"])
+            return pcfg.encoder_config.get(name)
         from lerobot_o2o.encoders.checkpoint import load_encoder_config
 
-        return list(load_encoder_config(pcfg.encoder_path).cameras)  # the weights load once, in the policy
-
-    @staticmethod
-    def _encoder_rig(pcfg) -> str | None:
-        """The camera rig of the frames the policy's encoder was pretrained on (None: not recorded)."""
-        if pcfg.encoder_config is not None:
-            return pcfg.encoder_config.get("camera_rig")
-        from lerobot_o2o.encoders.checkpoint import load_encoder_config
-
-        return load_encoder_config(pcfg.encoder_path).camera_rig
+        return getattr(load_encoder_config(pcfg.encoder_path), name)  # the weights load once, in the policy
 
     def _make_env(self):
         """The task env, at the dataset's image size (see ``make_policy_env``)."""
