@@ -271,6 +271,23 @@ def markdown(results: dict) -> str:
     return "\n".join(lines)
 
 
+def cm_markdown(results: dict, keys: list[str]) -> str:
+    """Held-out RMSE in cm (x, y, z) of the block and the goal per cell, and the spread (predicting the mean)."""
+
+    def cm(values: list[float] | None) -> str:
+        return "-" if values is None else ", ".join(f"{100 * v:.1f}" for v in values)
+
+    lines = [
+        "| cell | block RMSE (cm) | block spread | goal RMSE (cm) | goal spread |",
+        "|---|---|---|---|---|",
+    ]
+    for key in keys:
+        probe = results["cells"][key]["probe"]
+        row = [cm(probe[t].get(m)) for t in ("object_pos", "goal_pos") for m in ("rmse", "spread")]
+        lines.append(f"| {key} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
 def curves_markdown(curves: dict) -> str:
     lines = []
     for key, curve in curves.items():
@@ -366,16 +383,19 @@ def main() -> None:
         return ProbeData(fit, concat([load_frames(root, cams, 100) for root in heldout]))
 
     if args.encoders:  # only these folders: the quick check of a variant
+        keys = []
         for task in args.tasks:
             data = probe_data(task)
             for folder in map(Path, args.encoders):
                 start = time.perf_counter()
                 encoder, info = folder_encoder(folder)
                 key = f"{task}/{args.tag}/{folder.name}"
+                keys.append(key)
                 results["cells"][key] = data.cell(encoder, info, start)
                 save()
                 print(f"{key}: R² {r2_of(results['cells'][key])}", flush=True)
         print("\n" + markdown(results))
+        print("\n" + cm_markdown(results, keys))
         return
 
     for task in args.tasks:

@@ -574,3 +574,26 @@ def test_cli_pushes_to_the_hub(local_hub, dataset_root, tmp_path, capsys):
     assert "pushed" in capsys.readouterr().out
     pulled = FrozenEncoder.from_pretrained("o2o-tests/curl-cli")
     assert pulled.config.updates == 1 and pulled.cameras == CAMERAS
+
+
+def test_the_reconstruction_auxiliary_targets_the_pooled_global_view_and_learns_it():
+    from lerobot_o2o.encoders.pretrain import global_view_targets
+
+    # the global view sits second here, so the targets must be read from channels 3-5, not the first view's;
+    # it shows one bright square at a random place per frame (what moves), the other view random blocks
+    config = tiny_config(cameras=["wrist", "global"], reconstruction_weight=10.0, updates=40, lr=3e-3)
+    rng = np.random.default_rng(0)
+    square = np.full((32, SIZE, SIZE, 3), 60, dtype=np.uint8)
+    for frame, (y, x) in zip(square, rng.integers(0, SIZE - 16, (32, 2)), strict=True):
+        frame[y : y + 16, x : x + 16] = 250
+    stacked = torch.from_numpy(np.concatenate([synthetic_views(rng, 32), square], axis=-1))
+    stacked = stacked.permute(0, 3, 1, 2).contiguous()
+    targets = global_view_targets(stacked, config)
+    assert targets.shape == (32, 3 * (SIZE // 2) ** 2)
+    expected = stacked[:, 3:6].float().div(255.0).reshape(32, 3, SIZE // 2, 2, SIZE // 2, 2).mean((3, 5))
+    torch.testing.assert_close(targets, expected.flatten(1))
+    result = pretrain(config, stacked, progress=False, log_every=10)
+    mse = [row["reconstruction_mse"] for row in result.history]
+    assert mse[-1] < 0.8 * mse[0]
+    with pytest.raises(ValueError, match="reconstructs the global view"):
+        CurlConfig(cameras=["wrist", "goal"], reconstruction_weight=1.0)

@@ -26,20 +26,23 @@ TINY = dict(image_size=40, crop_size=32, num_filters=4, feature_dim=8, num_keypo
 
 @pytest.mark.parametrize("readout", ["flatten", "spatial_softmax"])
 @pytest.mark.parametrize("views", ["stacked", "per_view"])
-def test_cropped_maps_of_the_whole_image_equal_encoding_the_image_crop(readout, views):
+@pytest.mark.parametrize("strided_layers", [1, 2])
+def test_cropped_maps_of_the_whole_image_equal_encoding_the_image_crop(readout, views, strided_layers):
     torch.manual_seed(0)
-    encoder = CameraEncoder(CurlConfig(readout=readout, views=views, **TINY))
+    config = CurlConfig(readout=readout, views=views, strided_layers=strided_layers, **TINY)
+    encoder = CameraEncoder(config)
     images = torch.randint(0, 256, (3, 9, 40, 40), dtype=torch.uint8)
     centre = encoder.encode_stacked(images)
     for layers in range(5):
         maps = encoder.maps(images, layers)
         torch.testing.assert_close(encoder.encode_maps(maps, layers), centre, rtol=0, atol=1e-6)
-        if layers:  # an off-centre crop of the maps is the image crop at twice the offset
-            top, left = 1, 3
-            side = maps.shape[-1] - (40 - 32) // 2
+        if layers:  # an off-centre crop of the maps is the image crop at 2 (or 4: two strides) x the offset
+            step = config.downsampling(layers)
+            top, left = 1, 2
+            side = maps.shape[-1] - (40 - 32) // step
             from_maps = encoder.encoder.head(maps[..., top : top + side, left : left + side], layers)
-            from_image = encoder.encoder(images[..., 2 * top : 2 * top + 32, 2 * left : 2 * left + 32])
-            torch.testing.assert_close(from_maps, from_image, rtol=0, atol=1e-6)
+            crop = images[..., step * top : step * top + 32, step * left : step * left + 32]
+            torch.testing.assert_close(from_maps, encoder.encoder(crop), rtol=0, atol=1e-6)
 
 
 def pixel_policy(tmp_path: Path, cls=O2OTD3Policy, config_class=O2OTD3Config, **kwargs):

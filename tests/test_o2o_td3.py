@@ -63,6 +63,19 @@ def test_lambda_is_alpha_over_mean_abs_q_with_the_floor():
     assert info["lambda"] == pytest.approx(2.5 / 50.0)
 
 
+def test_offline_alpha_replaces_alpha_offline_only_and_zero_leaves_pure_bc_beside_learning_critics():
+    policy = state_policy(alpha=2.5, q_scale_floor=0.0, offline_alpha=0.0)
+    b = feature_batch()
+    _, offline = policy.td3_loss(**b, bc_weight=1.0, offline=True)
+    assert offline["lambda"] == 0.0 and "critic_loss" in offline  # the critics still learn offline
+    assert offline["actor_loss"] == pytest.approx(offline["bc_mse"], rel=1e-5)  # the actor: BC alone
+    _, online = policy.td3_loss(**b, bc_weight=1.0, offline=False)
+    _, paper = state_policy(alpha=2.5, q_scale_floor=0.0).td3_loss(**b, bc_weight=1.0, offline=False)
+    assert online["lambda"] > 0 and online["lambda"] == pytest.approx(paper["lambda"])  # then alpha
+    with pytest.raises(ValueError, match="offline_alpha=-1"):
+        state_policy(offline_alpha=-1.0)
+
+
 def test_actor_loss_does_not_move_the_critics_and_targets_follow_softly():
     policy = state_policy(tau=0.1)
     b = feature_batch()
@@ -403,6 +416,25 @@ def test_bc_term_uses_only_demo_transitions_when_asked():
     _, first = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo)
     _, second = policy.td3_loss(**scrambled, bc_weight=1.0, is_demo=is_demo)
     assert first["bc_mse"] == pytest.approx(second["bc_mse"])
+
+
+@pytest.mark.parametrize("recorded_goals", [False, True])
+def test_bc_recorded_goals_keeps_hindsight_relabelled_demos_out_of_the_bc_term(monkeypatch, recorded_goals):
+    from lerobot_o2o.policies.batch import Batch
+
+    policy = state_policy(bc_recorded_goals=recorded_goals)
+    b = feature_batch(8)
+    is_demo = torch.tensor([1, 1, 1, 1, 0, 0, 0, 0], dtype=torch.bool)
+    relabelled = torch.tensor([1, 0, 1, 0, 1, 0, 1, 0], dtype=torch.bool)
+    batch = Batch(
+        b["obs"], b["action"], b["reward"], b["next_obs"], b["terminal"], is_demo, relabelled=relabelled
+    )
+    seen = {}
+    monkeypatch.setattr(policy, "replay_observations", lambda batch: (batch.obs, batch.next_obs))
+    monkeypatch.setattr(policy, "td3_loss", lambda *args, **kwargs: seen.update(kwargs) or (None, {}))
+    policy.rl_loss(batch, t=1)
+    expected = is_demo & ~relabelled if recorded_goals else is_demo
+    assert seen["is_demo"].tolist() == expected.tolist()
 
 
 def test_anchor_targets_the_end_of_offline_actor_at_online_states_and_stays_frozen(tmp_path):

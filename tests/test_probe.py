@@ -31,6 +31,9 @@ def test_a_linear_target_is_recovered_on_held_out_episodes_and_noise_is_not():
     )
     assert result["linear"]["r2"] > 0.99
     assert result["noise"]["r2"] < 0.05  # validation picks a strong ridge: no fit to the training noise
+    # errors in the target's unit, per coordinate: ~0 where recovered, the spread (predicting the mean) where not
+    assert max(result["linear"]["rmse"]) < 0.1 * min(result["linear"]["spread"])
+    np.testing.assert_allclose(result["noise"]["rmse"], result["noise"]["spread"], rtol=0.1)
 
 
 def test_a_constant_target_has_no_r2_and_one_episode_cannot_select_alpha():

@@ -39,7 +39,12 @@ class CurlConfig:
     views: str = "stacked"
     feature_dim: int = 256  # size of the encoded state (the paper's 256; FERM's default is 50)
     num_filters: int = 32  # channels of every conv layer
-    num_layers: int = 4  # 3x3 conv layers; the first has stride 2, the rest stride 1
+    num_layers: int = 4  # 3x3 conv layers; the first `strided_layers` have stride 2, the rest stride 1
+    # Deviation for CPU fine-tuning (1 = FERM/CURL): the first this many convs have stride 2. A second strided
+    # layer shrinks the later maps 4x (84 -> 41 -> 20 -> 18 -> 16 instead of ... 39 -> 37 -> 35), and with it
+    # the cost of an update that trains the encoder through the critic (benchmarks/throughput.py --part
+    # finetune).
+    strided_layers: int = 1
     # How the last feature map becomes the state. "flatten": FERM/CURL's Linear over the whole map.
     # "spatial_softmax": a 1x1 conv to `num_keypoints` maps, a softmax over each map's pixels and its expected
     # (x, y) (Levine et al. 2016), then the Linear + LayerNorm: positions stay linear in the features, which the
@@ -69,6 +74,12 @@ class CurlConfig:
     # policy trained on such an encoder still acts from pixels and robot state alone. 0: plain CURL (the paper).
     # It asks the features for the goal, which CURL alone does not (README "A sim-supervised encoder").
     environment_state_weight: float = 0.0
+    # Weight of a label-free auxiliary beside InfoNCE (a spatial autoencoder's objective, Finn et al. 2016): a
+    # linear head reconstructs the global view -- the fixed camera, whose pixels map to the world -- at half
+    # resolution from the query features (MSE), each pixel z-scored over the dataset. Pixels that never change
+    # give zero targets, so the loss is on what moves: the gripper, the block and the goal marker, whose
+    # positions CURL's crop invariance alone does not ask for. Uses the recorded frames only. 0: plain CURL.
+    reconstruction_weight: float = 0.0
     seed: int = 0  # seeds the initial weights, the batch sampling and the crops
 
     def __post_init__(self):
@@ -86,6 +97,8 @@ class CurlConfig:
             raise ValueError(f"views={self.views!r}: choose one of {', '.join(VIEW_COMBINATIONS)}")
         if self.readout not in READOUTS:
             raise ValueError(f"readout={self.readout!r}: choose one of {', '.join(READOUTS)}")
+        if not 1 <= self.strided_layers <= self.num_layers:
+            raise ValueError(f"strided_layers={self.strided_layers}: use 1..num_layers={self.num_layers}")
         for name in ("feature_dim", "num_filters", "num_layers", "num_keypoints"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
@@ -93,11 +106,26 @@ class CurlConfig:
             raise ValueError(f"batch_size={self.batch_size}: InfoNCE needs >= 2 frames per batch (negatives)")
         if self.updates < 0:
             raise ValueError(f"updates={self.updates} must be >= 0")
-        for name in ("action_weight", "environment_state_weight"):
+        if self.reconstruction_weight and "global" not in self.cameras:
+            raise ValueError(
+                f"reconstruction_weight={self.reconstruction_weight} reconstructs the global view, which "
+                f"cameras={self.cameras} lacks: add 'global' or use reconstruction_weight=0"
+            )
+        for name in ("action_weight", "environment_state_weight", "reconstruction_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 0 (0: plain CURL)")
         if not 0.0 <= self.key_encoder_tau <= 1.0:
             raise ValueError(f"key_encoder_tau={self.key_encoder_tau} must be in [0, 1]")
+
+    def map_side(self, size: int, layers: int | None = None) -> int:
+        """The side of the map the first ``layers`` convs (default: all) make of a ``size`` px image."""
+        for i in range(self.num_layers if layers is None else layers):
+            size = (size - 3) // (2 if i < self.strided_layers else 1) + 1
+        return size
+
+    def downsampling(self, layers: int) -> int:
+        """How many image pixels one map pixel steps over after the first ``layers`` convs (2 per stride)."""
+        return 2 ** min(layers, self.strided_layers)
 
     @property
     def in_channels(self) -> int:

@@ -1,6 +1,6 @@
 """The CURL model: a FERM/CURL pixel encoder, its momentum key encoder and the bilinear InfoNCE objective.
 
-* :class:`PixelEncoder` — 3x3 convs (``num_filters`` channels, strides 2,1,1,...) + Linear + LayerNorm, from the
+* :class:`PixelEncoder` — 3x3 convs (``num_filters`` channels, strides 2,1,1,... or 2,2,1,...) + Linear + LayerNorm, from the
   stacked views of one time step (``3V`` x crop x crop) to a ``feature_dim`` state. No tanh after the LayerNorm:
   FERM/CURL build their encoders with ``output_logits=True``.
   ``readout="spatial_softmax"`` replaces the flattened map by keypoints (:class:`SpatialSoftmax`).
@@ -72,11 +72,13 @@ class PixelEncoder(nn.Module):
         self.autocast_bf16 = config.autocast_bf16
         self.num_views = len(config.cameras)
         in_channels = 3 if self.per_view else config.in_channels
-        layers: list[nn.Module] = [nn.Conv2d(in_channels, config.num_filters, 3, stride=2)]
-        for _ in range(config.num_layers - 1):
-            layers.append(nn.Conv2d(config.num_filters, config.num_filters, 3, stride=1))
-        self.convs = nn.ModuleList(layers)
-        side = (config.crop_size - 3) // 2 + 1 - 2 * (config.num_layers - 1)  # 84 -> 41 -> 39 -> 37 -> 35
+        self.convs = nn.ModuleList(
+            nn.Conv2d(in_channels if i == 0 else config.num_filters, config.num_filters, 3, stride=s)
+            for i, s in enumerate(
+                [2] * config.strided_layers + [1] * (config.num_layers - config.strided_layers)
+            )
+        )
+        side = config.map_side(config.crop_size)  # 84 -> 41 -> 39 -> 37 -> 35 (one strided layer)
         if side < 1:
             raise ValueError(
                 f"crop_size={config.crop_size} is too small for {config.num_layers} conv layers: "
@@ -102,8 +104,9 @@ class PixelEncoder(nn.Module):
         """The first ``layers`` convs (default: all): ``(B, 3V, S, S)`` -> maps ``(B, C', S', S')``, ``C'`` the
         views' channels side by side (``V * num_filters`` per view).
 
-        No padding and one stride-2 layer (the first), so the trunk is shift-equivariant in steps of 2 px:
-        the maps of a crop at offset ``(2i, 2j)`` are the whole image's maps cropped at ``(i, j)``. RL can
+        No padding and stride-2 layers first, so the trunk is shift-equivariant in steps of 2 px per strided
+        layer run (``config.downsampling``): with one, the maps of a crop at offset ``(2i, 2j)`` are the whole
+        image's maps cropped at ``(i, j)``. RL can
         store one map per frame and crop it instead of re-running the frozen convs on every update."""
         batch, x = x.shape[0], self._conv_input(x)
         with self._autocast(x):
@@ -253,14 +256,15 @@ class CameraEncoder(nn.Module):
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """:meth:`maps` output -> features: a crop of the maps, the convs after ``layers``, the readout. The
-        centre crop equals :meth:`forward`'s; a random crop is an image crop at an even offset (the
-        ``max_shift`` halved) once ``layers >= 1``."""
+        centre crop equals :meth:`forward`'s; a random crop is an image crop at an offset that is a multiple
+        of ``config.downsampling(layers)`` (``max_shift`` divided by it) once ``layers >= 1``."""
         lead = maps.shape[:-3]
         flat = maps.reshape(-1, *maps.shape[-3:]).to(self._device)
-        margin = (self.config.image_size - self.config.crop_size) // (2 if layers else 1)
+        step = self.config.downsampling(layers)
+        margin = (self.config.image_size - self.config.crop_size) // step
         size, shift = flat.shape[-1] - margin, self.config.max_shift
-        if layers and shift is not None:
-            shift //= 2
+        if shift is not None:
+            shift //= step
         flat = (
             augment.random_crop(flat, size, generator, shift)
             if random_crop

@@ -115,7 +115,11 @@ def pretrain(
     frames = frames.to(dev)
     model = CurlModel(config).to(dev)
     model.train()
-    given = {"action": actions, "environment_state": environment_state}
+    given = {
+        "action": actions,
+        "environment_state": environment_state,
+        "reconstruction": global_view_targets(frames, config) if config.reconstruction_weight else None,
+    }
     auxiliaries = [
         aux
         for name in _AUXILIARY_TARGETS
@@ -141,7 +145,7 @@ def pretrain(
             key = random_crop(batch, config.crop_size, generator, config.max_shift)
             z_query = model.query_encoder(query)
             loss, accuracy = model.contrastive_loss(z_query, key)
-            for aux in auxiliaries:  # config.action_weight, config.environment_state_weight
+            for aux in auxiliaries:  # config.action_weight, environment_state_weight, reconstruction_weight
                 mse = F.mse_loss(aux.head(z_query), aux.targets[index])
                 window_aux[aux.metric] += mse.item()
                 loss = loss + aux.weight * mse
@@ -201,7 +205,20 @@ class _Auxiliary:
 _AUXILIARY_TARGETS = {
     "action": ("action", False),
     "environment_state": ("observation.environment_state", True),
+    "reconstruction": ("the global view", True),
 }
+
+
+def global_view_targets(frames: torch.Tensor, config: CurlConfig) -> torch.Tensor:
+    """``config.reconstruction_weight``'s targets: each frame's global view, 2x2 average-pooled (100 -> 50 px),
+    flattened to ``(N, 3 * (S/2)^2)`` floats in [0, 1] (the auxiliary z-scores them per pixel). The whole
+    view, not the crop: the target is the same for both crops of a frame, as InfoNCE wants."""
+    start = 3 * config.cameras.index("global")
+    pooled = [
+        F.avg_pool2d(chunk[:, start : start + 3].float().div_(255.0), 2).flatten(1)
+        for chunk in frames.split(512)  # bounded peak memory on large datasets
+    ]
+    return torch.cat(pooled)
 
 
 def _auxiliary(
@@ -209,8 +226,9 @@ def _auxiliary(
 ) -> _Auxiliary | None:
     """The auxiliary head of ``config.<name>_weight`` (seeded like the encoder), or None when its weight is 0.
 
-    Standardised targets are each column's z-score, the std floored at 1e-2 (1 cm for positions), so a
-    constant column, e.g. Reach's absent block, is a zero target rather than noise blown up.
+    Standardised targets are each column's z-score, the std floored at 1e-2 (1 cm for positions, 1% of a
+    pixel's range), so a constant column, e.g. Reach's absent block or the static table, is a zero target
+    rather than noise blown up.
     """
     weight = getattr(config, f"{name}_weight")
     column, standardise = _AUXILIARY_TARGETS[name]
@@ -293,6 +311,12 @@ def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
             f"- auxiliary: a linear head predicted each frame's recorded action (MSE, weight "
             f"{cfg.action_weight}; final MSE {final['action_mse']:.4f})\n"
         )
+    if "reconstruction_mse" in final:
+        auxiliary += (
+            "- auxiliary, label-free: a linear head reconstructed each frame's global view at half resolution "
+            f"(each pixel z-scored; MSE, weight {cfg.reconstruction_weight}; final MSE "
+            f"{final['reconstruction_mse']:.4f})\n"
+        )
     if "environment_state_mse" in final:
         auxiliary += (
             "- auxiliary, **sim only**: a linear head predicted each frame's simulator state "
@@ -304,7 +328,8 @@ def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
     return (
         f"---\nlicense: apache-2.0\nlibrary_name: lerobot-o2o\ntags:\n{tags}\n---\n\n"
         "# CURL encoder (lerobot-o2o)\n\n"
-        f"A FERM/CURL pixel encoder ({cfg.num_layers} conv layers 3x3x{cfg.num_filters}, strides 2,1,1,..., "
+        f"A FERM/CURL pixel encoder ({cfg.num_layers} conv layers 3x3x{cfg.num_filters}, the first "
+        f"{cfg.strided_layers} of stride 2, "
         f"{readout}Linear + LayerNorm) mapping the views {', '.join(cfg.cameras)} ({cfg.views} into one CNN, "
         f"{cfg.crop_size}x{cfg.crop_size} crops of {cfg.image_size}x{cfg.image_size} images) to a "
         f"{cfg.feature_dim}-d state, pretrained with CURL's contrastive objective.\n\n"

@@ -102,14 +102,20 @@ def linear_probe(
     test_features: np.ndarray,
     test_targets: dict[str, np.ndarray],
 ) -> dict[str, dict[str, float | None]]:
-    """Per target: ``{"r2": held-out R² (None: constant target), "train_r2": ..., "alpha": chosen}``."""
+    """Per target: ``{"r2": held-out R² (None: constant target), "train_r2": ..., "alpha": chosen,
+    "rmse": held-out RMSE per coordinate, "spread": the held-out targets' std per coordinate}`` (RMSE and
+    spread in the target's unit: metres for positions; the spread is the RMSE of predicting the mean)."""
     results = {}
     for name, y_train in train_targets.items():
         alpha, _ = select_alpha(train_features, y_train, train_episodes)
         probe = RidgeProbe.fit(train_features, y_train, alpha)
+        y_test = np.asarray(test_targets[name], np.float64).reshape(len(test_features), -1)
+        error = probe.predict(test_features).reshape(y_test.shape) - y_test
         results[name] = {
-            "r2": r2_score(test_targets[name], probe.predict(test_features)),
+            "r2": r2_score(y_test, probe.predict(test_features)),
             "train_r2": r2_score(y_train, probe.predict(train_features)),
             "alpha": alpha,
+            "rmse": np.sqrt((error**2).mean(0)).tolist(),
+            "spread": y_test.std(0).tolist(),
         }
     return results

@@ -21,3 +21,5 @@ class Batch:
     # (B, *frame_shape) the stored encoder inputs of obs / next_obs (fine-tuning); None otherwise
     obs_frames: torch.Tensor | None = None
     next_frames: torch.Tensor | None = None
+    # (B,) bool: hindsight relabelling replaced the sample's goal (HER); None when the batch was not relabelled
+    relabelled: torch.Tensor | None = None

@@ -62,6 +62,11 @@ class O2OTD3Config(FeaturePolicyConfig):
     # most of the BC term at once and the policy with it (PickAndPlace 55% -> 30% in 500 steps, 50% without
     # it; docs/experiments.md). False = the paper's BC term everywhere.
     bc_q_filter: bool = False
+    # Deviation (measured: benchmarks/offline_phase.py): with her_ratio > 0 the BC term clones a demo's action
+    # only under the goal it was recorded for; hindsight-relabelled demo samples train the critics and, online,
+    # follow the anchor like online samples. Pure BC on PickAndPlace fell from 53/48/48% to 46/39/..% (3 seeds x
+    # 100 episodes) when its demos carried hindsight goals. False: BC on every demo sample as relabelled.
+    bc_recorded_goals: bool = False
     # Deviation (Nair et al. 2018 keep BC throughout): bc_weight(t) never falls below this, so online the
     # schedule hands over from 1 to this floor instead of 0 (exploration_scale still rises 0 -> 1). With
     # bc_q_filter the remaining BC term acts only where the demos are still better. 0 = the paper.
@@ -79,6 +84,10 @@ class O2OTD3Config(FeaturePolicyConfig):
     # random actions, evaluated every 500 steps) alpha 2.5 lost 10-20 points inside the transition on all 3
     # seeds, 1.5 lost 5, 5 and 25, 1.0 lost 5 and 5 but dipped deepest at f = 0 (README, handover_sweep/).
     alpha: float = 1.5
+    # Deviation (measured: benchmarks/offline_phase.py): the offline phase's alpha; None = alpha throughout (the
+    # paper). 0 clones the demos offline while the critics learn their values, and the Q term starts at the
+    # hand-over: on PickAndPlace (3 seeds x 100 episodes) alpha 0.25 offline ended 6 points below pure BC.
+    offline_alpha: float | None = None
     # Deviation (measured: benchmarks/offline_phase.py, README): a floor on mean|Q| in lambda. With 10
     # sparse-reward demos the critic's |Q| stays ~0.3-2 for thousands of updates, lambda = 2.5 / mean|Q|
     # becomes large and the actor follows the critic's extrapolation off the data: the paper's TD3+BC ended
@@ -145,6 +154,8 @@ class O2OTD3Config(FeaturePolicyConfig):
             raise ValueError(f"policy_delay={self.policy_delay}: use 1 or more")
         if self.num_critics < 2:
             raise ValueError(f"num_critics={self.num_critics}: use 2 (TD3's twin critics) or more")
+        if self.offline_alpha is not None and self.offline_alpha < 0:
+            raise ValueError(f"offline_alpha={self.offline_alpha}: use a weight >= 0, or null for alpha")
         if not 0.0 <= self.bc_weight_floor <= 1.0:
             raise ValueError(f"bc_weight_floor={self.bc_weight_floor}: use a weight in [0, 1]")
         if not 0.0 <= self.her_ratio <= 1.0:

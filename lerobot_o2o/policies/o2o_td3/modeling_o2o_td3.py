@@ -196,6 +196,9 @@ class O2OTD3Policy(FeaturePolicy):
         )
         with torch.set_grad_enabled(torch.is_grad_enabled() and finetune):
             obs, next_obs = self.replay_observations(b)
+        is_demo = b.is_demo
+        if cfg.bc_recorded_goals and b.relabelled is not None:
+            is_demo = is_demo & ~b.relabelled  # a hindsight goal makes the demo's action no demo of it
         return self.td3_loss(
             obs,
             b.action,
@@ -203,7 +206,7 @@ class O2OTD3Policy(FeaturePolicy):
             next_obs,
             b.terminal,
             self.bc_weight(t),
-            is_demo=b.is_demo,
+            is_demo=is_demo,
             update_actor=update_actor,
             discount=b.discount,
             offline=offline,
@@ -293,7 +296,8 @@ class O2OTD3Policy(FeaturePolicy):
             q_pi = self.actor_value(
                 functional_call(self.critic, frozen, (obs, pi), {"first": self.actor_critics})
             )
-            lam = cfg.alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
+            alpha = cfg.alpha if cfg.offline_alpha is None or not offline else cfg.offline_alpha
+            lam = alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
             # The BC term: towards the demos' actions at demo samples (Q-filtered online) and, with the
             # anchor, towards the frozen end-of-offline actor's at online samples. The anchor fades with
             # f(t) itself; the demo part never below bc_weight_floor (rl_loss passes both weights).
