@@ -15,8 +15,8 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
                 the method's inputs, without hindsight goals: the reference its end of offline must reach)
   method_no_her the method without hindsight relabelling offline (with --method)
   bc_her        pure BC on the method's inputs with its hindsight goals: what cloning relabelled demos does
-  method_recorded_goals  the method with policy.bc_recorded_goals (BC only under the demos' own goals)
-  method_offline_bc      the same with policy.offline_alpha 0: the actor clones offline, the critics learn
+  method_actor_recorded     the method with policy.actor_recorded_goals (hindsight goals for the critics only)
+  method_actor_recorded_bc  the same with policy.offline_alpha 0: the actor clones offline, the critics learn
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
 ``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
@@ -41,9 +41,9 @@ VARIANTS = {
     # diagnostics of the method's offline phase: without hindsight goals, and BC under its hindsight goals
     "method_no_her": {"her_ratio": 0.0},
     "bc_her": {"alpha": 0.0},
-    # the method cloning demos under their recorded goals only, then also with the actor on BC alone offline
-    "method_recorded_goals": {"bc_recorded_goals": True},
-    "method_offline_bc": {"bc_recorded_goals": True, "offline_alpha": 0.0},
+    # the method with the actor at the recorded goals (hindsight for the critics only), then also on BC alone
+    "method_actor_recorded": {"actor_recorded_goals": True},
+    "method_actor_recorded_bc": {"actor_recorded_goals": True, "offline_alpha": 0.0},
 }
 # pure BC clones the demos' own goals: hindsight goals would relabel what it imitates
 PURE_BC = {"her_ratio": 0.0, "best_of_actors": False}

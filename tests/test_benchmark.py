@@ -101,10 +101,12 @@ def test_experiment_cells_get_their_own_table_and_figure_not_the_papers(tmp_path
     paper_part, experiments = table.split("Experiments of this project")
     assert "CURL crops within 2 px" not in paper_part and "o2o_shift2" not in paper_part
     rows = [line for line in experiments.splitlines() if line.startswith("| Reach |")]
-    assert rows[0].startswith("| Reach | `o2o` | pixels | cameras | 1 | 10 | never | 30 | 4k | reference |")
+    assert rows[0].startswith(
+        "| Reach | `o2o` | pixels | cameras (paper rig) | 1 | 10 | never | 30 | 4k | reference |"
+    )
     # final = mean of the last 3 evaluations: (0.5 + 0.6 + 0.7) / 3
     assert rows[1].startswith(
-        "| Reach | `o2o_shift2` | pixels | cameras | 1 | 0 | never | 60 | 4k | O2O with GSI; the encoder"
+        "| Reach | `o2o_shift2` | pixels | cameras (paper rig) | 1 | 0 | never | 60 | 4k | O2O with GSI; the encoder"
     )
     assert sorted(p.name for p in written["figures"]) == [
         "ablation_reach.png",
@@ -357,14 +359,19 @@ def test_each_pixel_cell_says_how_the_goal_reaches_its_policy():
     def cell(name, **policy):
         return Cell("reach", name, seeds={0: []}, configs={0: {"policy": policy}})
 
-    assert goal_input(cell("o2o")) == "cameras"
+    assert goal_input(cell("o2o")) == "cameras (paper rig)"
+    assert goal_input(cell("o2o_recon_encoder", encoder_config={"camera_rig": "workspace"})) == (
+        "cameras (workspace rig)"
+    )
     assert goal_input(cell("o2o_demo_rl_state")) == "xyz (state)"
     supervised = cell(
         "o2o_sim_supervised_privileged_critic",
         privileged_critic=True,
         encoder_config={"environment_state_weight": 10.0},
     )
-    assert goal_input(supervised) == "cameras; critic reads true xyz (sim); encoder trained on sim xyz"
+    assert goal_input(supervised) == (
+        "cameras (paper rig); critic reads true xyz (sim); encoder trained on sim xyz"
+    )
     assert goal_input(cell("o2o_privileged_goal", privileged_environment_state=True)) == (
-        "cameras; actor reads true xyz (sim)"
+        "cameras (paper rig); actor reads true xyz (sim)"
     )

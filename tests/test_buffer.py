@@ -150,10 +150,10 @@ def test_hindsight_goals_come_from_later_in_the_same_episode_and_rewards_follow_
     # a fraction: about that share relabelled
     half = buf.sample(4000, np.random.default_rng(2), hindsight=Hindsight(0.5, [0, 1, 2], [3, 4, 5], reward))
     assert 0.45 < (half.obs[:, 3] != 9).float().mean().item() < 0.55
-    # the batch says which samples got a hindsight goal (what bc_recorded_goals keeps out of the BC term)
-    torch.testing.assert_close(half.relabelled, half.obs[:, 3] != 9)
-    assert plain.relabelled is None  # ratio 0: nothing relabelled, nothing to mark
-    assert buf.sample(8, np.random.default_rng(3)).relabelled is None
+    # the batch keeps each observation with its recorded goal too (what actor_recorded_goals learns at)
+    assert (half.recorded_obs[:, 3:] == 9).all()
+    torch.testing.assert_close(half.recorded_obs[:, :3], half.obs[:, :3])
+    assert buf.sample(8, np.random.default_rng(3)).recorded_obs is None  # no hindsight: nothing to keep
 
 
 def test_episodes_are_rebuilt_when_a_checkpoint_is_loaded():

@@ -418,23 +418,24 @@ def test_bc_term_uses_only_demo_transitions_when_asked():
     assert first["bc_mse"] == pytest.approx(second["bc_mse"])
 
 
-@pytest.mark.parametrize("recorded_goals", [False, True])
-def test_bc_recorded_goals_keeps_hindsight_relabelled_demos_out_of_the_bc_term(monkeypatch, recorded_goals):
-    from lerobot_o2o.policies.batch import Batch
+def test_actor_recorded_goals_trains_the_actor_at_the_recorded_goals_and_the_critics_at_hindsight_ones():
+    policy = state_policy(bc_q_filter=True, policy_delay=1)
+    b = feature_batch()
+    recorded = b["obs"].clone()
+    recorded[:, -3:] = torch.randn(32, 3)  # the stored goals, where hindsight put others into obs
+    is_demo = torch.ones(32, dtype=torch.bool)
+    kwargs = dict(bc_weight=1.0, is_demo=is_demo, after_handover=True)
 
-    policy = state_policy(bc_recorded_goals=recorded_goals)
-    b = feature_batch(8)
-    is_demo = torch.tensor([1, 1, 1, 1, 0, 0, 0, 0], dtype=torch.bool)
-    relabelled = torch.tensor([1, 0, 1, 0, 1, 0, 1, 0], dtype=torch.bool)
-    batch = Batch(
-        b["obs"], b["action"], b["reward"], b["next_obs"], b["terminal"], is_demo, relabelled=relabelled
-    )
-    seen = {}
-    monkeypatch.setattr(policy, "replay_observations", lambda batch: (batch.obs, batch.next_obs))
-    monkeypatch.setattr(policy, "td3_loss", lambda *args, **kwargs: seen.update(kwargs) or (None, {}))
-    policy.rl_loss(batch, t=1)
-    expected = is_demo & ~relabelled if recorded_goals else is_demo
-    assert seen["is_demo"].tolist() == expected.tolist()
+    def loss(**batch):
+        torch.manual_seed(1)  # the same target-smoothing noise in every call
+        return policy.td3_loss(**batch, **kwargs)[1]
+
+    hindsight, split = loss(**b), loss(**b, actor_obs=recorded)
+    plain = loss(**{**b, "obs": recorded})  # every input at the recorded goals
+    assert split["critic_loss"] == pytest.approx(hindsight["critic_loss"])  # the critics: hindsight goals
+    for key in ("actor_loss", "bc_mse", "bc_kept", "lambda"):  # the actor and its Q filter: recorded ones
+        assert split[key] == pytest.approx(plain[key], rel=1e-5)
+    assert split["bc_mse"] != pytest.approx(hindsight["bc_mse"])
 
 
 def test_anchor_targets_the_end_of_offline_actor_at_online_states_and_stays_frozen(tmp_path):

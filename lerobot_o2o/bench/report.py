@@ -292,7 +292,9 @@ def goal_input(cell: Cell) -> str:
     if cell.obs == "state":
         return "xyz (state)"
     policy = next(iter(cell.configs.values()), {}).get("policy", {})
-    notes = ["cameras"]
+    # an encoder from before camera rigs were named saw the first rig ("paper", envs/cameras.py)
+    rig = (policy.get("encoder_config") or {}).get("camera_rig") or "paper"
+    notes = [f"cameras ({rig} rig)"]
     if policy.get("privileged_environment_state"):
         notes.append("actor reads true xyz (sim)")
     if policy.get("privileged_critic"):

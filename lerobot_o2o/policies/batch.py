@@ -21,5 +21,6 @@ class Batch:
     # (B, *frame_shape) the stored encoder inputs of obs / next_obs (fine-tuning); None otherwise
     obs_frames: torch.Tensor | None = None
     next_frames: torch.Tensor | None = None
-    # (B,) bool: hindsight relabelling replaced the sample's goal (HER); None when the batch was not relabelled
-    relabelled: torch.Tensor | None = None
+    # (B, obs_dim) ``obs`` with each sample's recorded goal where hindsight relabelling (HER) replaced it;
+    # None when the batch was not relabelled
+    recorded_obs: torch.Tensor | None = None

@@ -145,9 +145,10 @@ class ReplayBuffer:
         reward, last, discount = self._n_step(idx, n_step, gamma)
         obs_frames, next_frames = self.obs_idx[idx], self.next_idx[last]
         states, next_states = self.states[obs_frames], self.states[next_frames]
-        relabelled = None
+        recorded = None
         if hindsight is not None and hindsight.ratio > 0:
-            reward, relabelled = self._relabel(idx, states, next_states, reward, hindsight, rng)
+            recorded = self._features(obs_frames, k_obs, states, device)  # before the goals change
+            reward = self._relabel(idx, states, next_states, reward, hindsight, rng)
         return Batch(
             obs=self._features(obs_frames, k_obs, states, device),
             action=torch.as_tensor(self.actions[idx], device=device),
@@ -158,7 +159,7 @@ class ReplayBuffer:
             discount=None if n_step == 1 else torch.as_tensor(discount, device=device),
             obs_frames=self._frames(obs_frames, device),
             next_frames=self._frames(next_frames, device),
-            relabelled=None if relabelled is None else torch.as_tensor(relabelled, device=device),
+            recorded_obs=recorded,
         )
 
     def _n_step(self, idx: np.ndarray, n: int, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -185,13 +186,11 @@ class ReplayBuffer:
         reward: np.ndarray,
         her: Hindsight,
         rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """HER "future": in place on ``states``/``next_states`` (copies), returns the rewards and which
-        samples got a new goal."""
-        relabelled = rng.random(len(idx)) < her.ratio
-        chosen = np.flatnonzero(relabelled)
+    ) -> np.ndarray:
+        """HER "future": in place on ``states``/``next_states`` (copies), returns the rewards."""
+        chosen = np.flatnonzero(rng.random(len(idx)) < her.ratio)
         if len(chosen) == 0:
-            return reward, relabelled
+            return reward
         i = idx[chosen]
         last = self.episode_last[self.episode[i]]
         future = i + (rng.random(len(i)) * (last - i + 1)).astype(np.int64)
@@ -200,7 +199,7 @@ class ReplayBuffer:
         next_states[np.ix_(chosen, her.desired)] = goal
         reward = reward.copy()
         reward[chosen] = her.reward(next_states[np.ix_(chosen, her.achieved)], goal)
-        return reward, relabelled
+        return reward
 
     def _features(self, frames: np.ndarray, crops: np.ndarray, states: np.ndarray, device) -> torch.Tensor:
         encoded = self.features[frames, crops].astype(np.float32)

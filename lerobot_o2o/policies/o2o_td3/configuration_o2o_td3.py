@@ -62,11 +62,12 @@ class O2OTD3Config(FeaturePolicyConfig):
     # most of the BC term at once and the policy with it (PickAndPlace 55% -> 30% in 500 steps, 50% without
     # it; docs/experiments.md). False = the paper's BC term everywhere.
     bc_q_filter: bool = False
-    # Deviation (measured: benchmarks/offline_phase.py): with her_ratio > 0 the BC term clones a demo's action
-    # only under the goal it was recorded for; hindsight-relabelled demo samples train the critics and, online,
-    # follow the anchor like online samples. Pure BC on PickAndPlace fell from 53/48/48% to 46/39/..% (3 seeds x
-    # 100 episodes) when its demos carried hindsight goals. False: BC on every demo sample as relabelled.
-    bc_recorded_goals: bool = False
+    # Experimental (benchmarks/offline_phase.py): with her_ratio > 0, hindsight goals train the critics only;
+    # the actor's loss (Q, BC, anchor, action penalty) reads each sample with the goal it was recorded for.
+    # Cloning the demos under hindsight goals cost pure BC 7 points on PickAndPlace; the recipe's offline phase
+    # ended at 47/44/51% with this, 45/41/42% without (3 seeds x 100 episodes; online not yet measured).
+    # False: the actor learns on the relabelled batch too (HER's way).
+    actor_recorded_goals: bool = False
     # Deviation (Nair et al. 2018 keep BC throughout): bc_weight(t) never falls below this, so online the
     # schedule hands over from 1 to this floor instead of 0 (exploration_scale still rises 0 -> 1). With
     # bc_q_filter the remaining BC term acts only where the demos are still better. 0 = the paper.
@@ -84,9 +85,10 @@ class O2OTD3Config(FeaturePolicyConfig):
     # random actions, evaluated every 500 steps) alpha 2.5 lost 10-20 points inside the transition on all 3
     # seeds, 1.5 lost 5, 5 and 25, 1.0 lost 5 and 5 but dipped deepest at f = 0 (README, handover_sweep/).
     alpha: float = 1.5
-    # Deviation (measured: benchmarks/offline_phase.py): the offline phase's alpha; None = alpha throughout (the
-    # paper). 0 clones the demos offline while the critics learn their values, and the Q term starts at the
-    # hand-over: on PickAndPlace (3 seeds x 100 episodes) alpha 0.25 offline ended 6 points below pure BC.
+    # Experimental (benchmarks/offline_phase.py): the offline phase's alpha; None = alpha throughout (the
+    # paper). 0 clones the demos offline while the critics learn their values; the Q term starts at the
+    # hand-over. With actor_recorded_goals the offline actor's objective is then pure BC's (PickAndPlace, 3
+    # seeds x 100 episodes: 38/51/47%, pure BC 53/48/48%, the recipe 45/41/42%).
     offline_alpha: float | None = None
     # Deviation (measured: benchmarks/offline_phase.py, README): a floor on mean|Q| in lambda. With 10
     # sparse-reward demos the critic's |Q| stays ~0.3-2 for thousands of updates, lambda = 2.5 / mean|Q|

@@ -196,9 +196,8 @@ class O2OTD3Policy(FeaturePolicy):
         )
         with torch.set_grad_enabled(torch.is_grad_enabled() and finetune):
             obs, next_obs = self.replay_observations(b)
-        is_demo = b.is_demo
-        if cfg.bc_recorded_goals and b.relabelled is not None:
-            is_demo = is_demo & ~b.relabelled  # a hindsight goal makes the demo's action no demo of it
+        # the actor at the recorded goals: hindsight goals train the critics only
+        recorded = b.recorded_obs is not None and cfg.actor_recorded_goals and b.obs_frames is None
         return self.td3_loss(
             obs,
             b.action,
@@ -206,13 +205,14 @@ class O2OTD3Policy(FeaturePolicy):
             next_obs,
             b.terminal,
             self.bc_weight(t),
-            is_demo=is_demo,
+            is_demo=b.is_demo,
             update_actor=update_actor,
             discount=b.discount,
             offline=offline,
             anchor_action=self.anchor_action(b) if self.is_actor_step(update_actor) and not offline else None,
             anchor_weight=self.anchor_weight(t),
             after_handover=phase == "online",
+            actor_obs=self.stored_features(b.recorded_obs) if recorded else None,
         )
 
     def schedule_values(self, t: int) -> dict[str, float | str]:
@@ -248,6 +248,7 @@ class O2OTD3Policy(FeaturePolicy):
         anchor_action: Tensor | None = None,
         anchor_weight: float | None = None,
         after_handover: bool = False,
+        actor_obs: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
@@ -259,7 +260,8 @@ class O2OTD3Policy(FeaturePolicy):
         ``offline`` with ``offline_objective="bc"``: the actor clones the demos and the critics do not learn.
         ``anchor_action`` (B, A): the anchor's BC target at online transitions when it is not read from ``obs``
         (:meth:`anchor_action`); ``anchor_weight``: its weight (default ``bc_weight``). ``after_handover``:
-        the transition is over (the phase "online"), where ``bc_q_filter`` applies.
+        the transition is over (the phase "online"), where ``bc_q_filter`` applies. ``actor_obs``: what
+        the actor's loss (and the Q filter) reads instead of ``obs`` (``actor_recorded_goals``).
         """
         cfg = self.config
         if offline and cfg.offline_objective == "bc":
@@ -289,6 +291,11 @@ class O2OTD3Policy(FeaturePolicy):
 
         self._actor_updated = self.is_actor_step(update_actor)
         if self._actor_updated:
+            q_data = q.detach()  # Q(s, a_data) for the Q filter: the critic loss's own forward pass
+            if actor_obs is not None:  # actor_recorded_goals: the actor reads the goals as recorded
+                obs = actor_obs
+                with torch.no_grad():
+                    q_data = self.critic(obs, action)
             obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (FERM/CURL/DrQ)
             pi = self.actor(self.actor_input(obs))
             # Q through detached critic weights: the actor loss must not move the critics.
@@ -316,8 +323,7 @@ class O2OTD3Policy(FeaturePolicy):
             denominator = (torch.ones_like(demo) if anchored else counted).float().sum().clamp(min=1.0)
             if cfg.bc_q_filter and after_handover:  # Nair et al.: clone a demo only where critics prefer it
                 with torch.no_grad():
-                    # Q(s, a_data) is the critic loss's own forward pass
-                    counted = counted & (self.actor_value(q.detach()) > q_pi)
+                    counted = counted & (self.actor_value(q_data) > q_pi)
             sq = ((pi - target) ** 2).mean(dim=-1)
             bc = (sq * counted.float()).sum() / denominator
             actor_loss = -lam * q_pi.mean() + bc_weight * bc  # <- the O2O change: bc_weight(t)
