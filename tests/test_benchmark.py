@@ -375,3 +375,24 @@ def test_each_pixel_cell_says_how_the_goal_reaches_its_policy():
     assert goal_input(cell("o2o_privileged_goal", privileged_environment_state=True)) == (
         "cameras (paper rig); actor reads true xyz (sim)"
     )
+
+
+def test_a_pixel_cell_keeps_its_encoders_config_and_pretraining_data_beside_its_results(tmp_path):
+    from lerobot_o2o.bench.cells import ENCODER_RECORD, collect
+
+    encoder = tmp_path / "encoder"
+    encoder.mkdir()
+    (encoder / "config.json").write_text(
+        json.dumps({"reconstruction_weight": 1.0, "camera_rig": "workspace"})
+    )
+    (encoder / "metrics.json").write_text(
+        json.dumps({"data": {"source": "lerobot_o2o/reach_non_expert_200"}})
+    )
+    pixels, state = tmp_path / "pixels_run", tmp_path / "state_run"
+    for run, path in ((pixels, str(encoder)), (state, None)):
+        run.mkdir()
+        (run / "train_config.json").write_text(json.dumps({"policy": {"encoder_path": path}}))
+    record = json.loads((collect(pixels, tmp_path / "cells" / "pixels") / ENCODER_RECORD).read_text())
+    assert record["config"]["reconstruction_weight"] == 1.0 and record["config"]["camera_rig"] == "workspace"
+    assert record["pretraining_data"]["source"] == "lerobot_o2o/reach_non_expert_200"
+    assert not (collect(state, tmp_path / "cells" / "state") / ENCODER_RECORD).exists()

@@ -185,5 +185,30 @@ def collect(run_dir: Path, dest: Path) -> Path:
     for name in RESULT_FILES:
         if (run_dir / name).exists():
             shutil.copy2(run_dir / name, tmp / name)
+    encoder = encoder_record(run_dir)
+    if encoder is not None:
+        write_json(tmp / ENCODER_RECORD, encoder)
     replace_dir(tmp, dest)
     return dest
+
+
+ENCODER_RECORD = "encoder_config.json"
+
+
+def encoder_record(run_dir: Path) -> dict[str, Any] | None:
+    """A pixel cell's encoder as pretrained: its config (objectives and their weights, cameras, rig) and the
+    data it saw, so a reader can check which labels it used; None for a run without an encoder."""
+    config_file = run_dir / "train_config.json"
+    path = (
+        json.loads(config_file.read_text()).get("policy", {}).get("encoder_path")
+        if config_file.exists()
+        else None
+    )
+    if not path or not (Path(path) / "config.json").exists():
+        return None
+    metrics = Path(path) / "metrics.json"
+    return {
+        "encoder_path": path,
+        "config": json.loads((Path(path) / "config.json").read_text()),
+        "pretraining_data": json.loads(metrics.read_text()).get("data", {}) if metrics.exists() else {},
+    }
