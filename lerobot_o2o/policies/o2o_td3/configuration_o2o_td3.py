@@ -65,7 +65,8 @@ class O2OTD3Config(FeaturePolicyConfig):
     # Experimental (benchmarks/offline_phase.py): with her_ratio > 0, hindsight goals train the critics only;
     # the actor's loss (Q, BC, anchor, action penalty) reads each sample with the goal it was recorded for.
     # Cloning the demos under hindsight goals cost pure BC 7 points on PickAndPlace; the recipe's offline phase
-    # ended at 47/44/51% with this, 45/41/42% without (3 seeds x 100 episodes; online not yet measured).
+    # ended at 47/44/51% with this, 45/41/42% without (3 seeds x 100 episodes), but online (seed 0) the
+    # policy first reached 90% at 27k instead of 7k: hindsight goals matter to the actor online.
     # False: the actor learns on the relabelled batch too (HER's way).
     actor_recorded_goals: bool = False
     # Deviation (Nair et al. 2018 keep BC throughout): bc_weight(t) never falls below this, so online the
