@@ -148,12 +148,18 @@ def test_hindsight_goals_come_from_later_in_the_same_episode_and_rewards_follow_
     plain = buf.sample(100, np.random.default_rng(1), hindsight=Hindsight(0.0, [0, 1, 2], [3, 4, 5], reward))
     assert (plain.obs[:, 3:] == 9).all() and (plain.reward == -1).all()
     # a fraction: about that share relabelled
-    half = buf.sample(4000, np.random.default_rng(2), hindsight=Hindsight(0.5, [0, 1, 2], [3, 4, 5], reward))
+    half = buf.sample(
+        4000,
+        np.random.default_rng(2),
+        hindsight=Hindsight(0.5, [0, 1, 2], [3, 4, 5], reward),
+        keep_recorded_goals=True,
+    )
     assert 0.45 < (half.obs[:, 3] != 9).float().mean().item() < 0.55
     # the batch keeps each observation with its recorded goal too (what actor_recorded_goals learns at)
     assert (half.recorded_obs[:, 3:] == 9).all()
     torch.testing.assert_close(half.recorded_obs[:, :3], half.obs[:, :3])
     assert buf.sample(8, np.random.default_rng(3)).recorded_obs is None  # no hindsight: nothing to keep
+    assert b.recorded_obs is None  # hindsight, but not asked for: no second copy of the observations
 
 
 def test_episodes_are_rebuilt_when_a_checkpoint_is_loaded():

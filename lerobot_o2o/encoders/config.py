@@ -117,10 +117,14 @@ class CurlConfig:
         if not 0.0 <= self.key_encoder_tau <= 1.0:
             raise ValueError(f"key_encoder_tau={self.key_encoder_tau} must be in [0, 1]")
 
+    def stride(self, layer: int) -> int:
+        """Conv ``layer``'s stride (0-based): 2 for the first ``strided_layers``, then 1."""
+        return 2 if layer < self.strided_layers else 1
+
     def map_side(self, size: int, layers: int | None = None) -> int:
         """The side of the map the first ``layers`` convs (default: all) make of a ``size`` px image."""
         for i in range(self.num_layers if layers is None else layers):
-            size = (size - 3) // (2 if i < self.strided_layers else 1) + 1
+            size = (size - 3) // self.stride(i) + 1
         return size
 
     def downsampling(self, layers: int) -> int:

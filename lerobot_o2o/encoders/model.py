@@ -73,10 +73,8 @@ class PixelEncoder(nn.Module):
         self.num_views = len(config.cameras)
         in_channels = 3 if self.per_view else config.in_channels
         self.convs = nn.ModuleList(
-            nn.Conv2d(in_channels if i == 0 else config.num_filters, config.num_filters, 3, stride=s)
-            for i, s in enumerate(
-                [2] * config.strided_layers + [1] * (config.num_layers - config.strided_layers)
-            )
+            nn.Conv2d(in_channels if i == 0 else config.num_filters, config.num_filters, 3, config.stride(i))
+            for i in range(config.num_layers)
         )
         side = config.map_side(config.crop_size)  # 84 -> 41 -> 39 -> 37 -> 35 (one strided layer)
         if side < 1:

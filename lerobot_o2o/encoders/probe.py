@@ -110,9 +110,10 @@ def linear_probe(
         alpha, _ = select_alpha(train_features, y_train, train_episodes)
         probe = RidgeProbe.fit(train_features, y_train, alpha)
         y_test = np.asarray(test_targets[name], np.float64).reshape(len(test_features), -1)
-        error = probe.predict(test_features).reshape(y_test.shape) - y_test
+        y_pred = probe.predict(test_features).reshape(y_test.shape)
+        error = y_pred - y_test
         results[name] = {
-            "r2": r2_score(y_test, probe.predict(test_features)),
+            "r2": r2_score(y_test, y_pred),
             "train_r2": r2_score(y_train, probe.predict(train_features)),
             "alpha": alpha,
             "rmse": np.sqrt((error**2).mean(0)).tolist(),

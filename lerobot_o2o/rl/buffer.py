@@ -125,13 +125,15 @@ class ReplayBuffer:
         n_step: int = 1,
         gamma: float = 0.99,
         hindsight: Hindsight | None = None,
+        keep_recorded_goals: bool = False,
     ) -> Batch:
         """``demo_ratio=None``: uniform over all transitions (demos included: the buffer starts with them).
         Otherwise that fraction of the batch is drawn from the demos and the rest from online data.
 
         ``n_step > 1``: each sample sums up to ``n_step`` discounted rewards along its episode (stopping at a
         terminal, the episode's end or the newest transition) and bootstraps from the frame reached.
-        ``hindsight``: relabel a share of the batch with goals achieved later in its episode (HER)."""
+        ``hindsight``: relabel a share of the batch with goals achieved later in its episode (HER);
+        ``keep_recorded_goals``: also return the observations as recorded (``Batch.recorded_obs``)."""
         demos = self.num_demos
         if demo_ratio is None or demos in (0, self.size):
             idx = rng.integers(0, self.size, batch_size)
@@ -147,7 +149,8 @@ class ReplayBuffer:
         states, next_states = self.states[obs_frames], self.states[next_frames]
         recorded = None
         if hindsight is not None and hindsight.ratio > 0:
-            recorded = self._features(obs_frames, k_obs, states, device)  # before the goals change
+            if keep_recorded_goals:
+                recorded = self._features(obs_frames, k_obs, states, device)  # before the goals change
             reward = self._relabel(idx, states, next_states, reward, hindsight, rng)
         return Batch(
             obs=self._features(obs_frames, k_obs, states, device),
