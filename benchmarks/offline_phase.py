@@ -17,6 +17,7 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   bc_her        pure BC on the method's inputs with its hindsight goals: what cloning relabelled demos does
   method_actor_recorded     the method with policy.actor_recorded_goals (hindsight goals for the critics only)
   method_actor_recorded_bc  the same with policy.offline_alpha 0: the actor clones offline, the critics learn
+  method_bc_actor  the method with policy.separate_bc_actor (IBRL: a pure-BC actor beside the TD3+BC one)
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
 ``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
@@ -44,6 +45,8 @@ VARIANTS = {
     # the method with the actor at the recorded goals (hindsight for the critics only), then also on BC alone
     "method_actor_recorded": {"actor_recorded_goals": True},
     "method_actor_recorded_bc": {"actor_recorded_goals": True, "offline_alpha": 0.0},
+    # IBRL's pair: a second actor trained by pure BC beside the TD3+BC one, acting with the better of them
+    "method_bc_actor": {"separate_bc_actor": True},
 }
 # pure BC clones the demos' own goals: hindsight goals would relabel what it imitates
 PURE_BC = {"her_ratio": 0.0, "best_of_actors": False}

@@ -438,6 +438,48 @@ def test_actor_recorded_goals_trains_the_actor_at_the_recorded_goals_and_the_cri
     assert split["bc_mse"] != pytest.approx(hindsight["bc_mse"])
 
 
+def test_separate_bc_actor_clones_the_demos_at_their_recorded_goals_offline_then_freezes():
+    from lerobot_o2o.policies.batch import Batch
+
+    policy = state_policy(best_of_actors=True, separate_bc_actor=True, policy_delay=1, offline_steps=50)
+    assert policy.needs_recorded_goals(1) and not policy.needs_recorded_goals(51)
+    f = feature_batch()
+    recorded = f["obs"].clone()
+    recorded[:, -3:] = torch.randn(32, 3)  # the demos' own goals, where hindsight put others into obs
+    b = Batch(**f, is_demo=torch.ones(32, dtype=torch.bool), recorded_obs=recorded)
+    with torch.no_grad():
+        start = policy.actor_offline(policy.stored_features(recorded))
+    loss, info = policy.rl_loss(b, t=1)
+    assert info["bc_actor_mse"] == pytest.approx(((start - f["action"]) ** 2).mean().item(), rel=1e-5)
+    # its loss trains the BC actor alone: the TD3+BC actor's gradient is the one without it
+    loss.backward()
+    grads = [p.grad.clone() for p in policy.actor.parameters()]
+    policy.zero_grad()
+    b_no_bc = Batch(**f, is_demo=torch.ones(32, dtype=torch.bool), recorded_obs=recorded)
+    policy.config.separate_bc_actor = False
+    policy.rl_loss(b_no_bc, t=1)[0].backward()
+    policy.config.separate_bc_actor = True
+    assert all(torch.allclose(g, p.grad) for g, p in zip(grads, policy.actor.parameters(), strict=True))
+    opt = policy.make_optimizer()
+    for _ in range(100):
+        loss, info = policy.rl_loss(b, t=1)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        policy.update()
+    assert info["bc_actor_mse"] < 0.2 * ((start - f["action"]) ** 2).mean().item()
+    # it acts beside the TD3+BC actor from the end of offline on, before any online step ...
+    assert policy.uses_best_of_actors and not policy.anchor_set
+    # ... and online it is frozen as trained, not replaced by a copy of the TD3+BC actor
+    trained = {k: v.clone() for k, v in policy.actor_offline.state_dict().items()}
+    policy.explore(torch.randn(3, 16), t=51, rng=np.random.default_rng(0))
+    assert policy.anchor_set and not any(p.requires_grad for p in policy.actor_offline.parameters())
+    for k, v in policy.actor_offline.state_dict().items():
+        assert torch.equal(v, trained[k])
+    with pytest.raises(ValueError, match="set best_of_actors=true"):
+        state_policy(separate_bc_actor=True)
+
+
 def test_anchor_targets_the_end_of_offline_actor_at_online_states_and_stays_frozen(tmp_path):
     policy = state_policy(anchor_offline_actor=True, policy_delay=1)
     b = feature_batch()

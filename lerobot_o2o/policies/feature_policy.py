@@ -454,6 +454,10 @@ class FeaturePolicy(PreTrainedPolicy):
             b.next_frames, b.next_obs, True
         )
 
+    def needs_recorded_goals(self, t: int) -> bool:
+        """Whether the update at schedule time ``t`` reads a hindsight batch's recorded goals too."""
+        return False
+
     def stored_features(self, stored: Tensor) -> Tensor:
         """``(B, F + raw_dim)`` stored crop features and raw states -> ``(B, obs_dim)``."""
         split = stored.shape[-1] - self.state_input.raw_dim

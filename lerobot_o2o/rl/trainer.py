@@ -327,7 +327,7 @@ class Trainer:
             pcfg.n_step,
             pcfg.discount,
             self.hindsight,
-            keep_recorded_goals=getattr(pcfg, "actor_recorded_goals", False),
+            keep_recorded_goals=self.policy.needs_recorded_goals(t),
         )
         warmup_end = pcfg.offline_steps + self.cfg.critic_warmup_steps
         loss, info = self.policy.rl_loss(b, t, update_actor=not (pcfg.offline_steps < t <= warmup_end))

@@ -77,6 +77,11 @@ class O2OTD3Config(FeaturePolicyConfig):
     # online, act and bootstrap TD targets with whichever of the two actions the critics value more. The
     # offline skill then acts wherever it is better until the RL actor surpasses it. False = the paper.
     best_of_actors: bool = False
+    # Deviation (IBRL trains its BC actor by imitation alone): the end-of-offline actor that best_of_actors
+    # and anchor_offline_actor keep is trained offline as pure BC on the demos at their recorded goals (the
+    # pure-BC reference's objective and update count), beside the TD3+BC actor, instead of being that
+    # actor's copy; the policy acts with the better of the two from the end of offline on. False: the copy.
+    separate_bc_actor: bool = False
     # Experimental: best_of_actors compares the two actions by the min over the critics instead of what the
     # actor maximises (Q1 of TD3's twins): the RL actor climbs Q1's errors, the other critic checks them.
     best_of_actors_pessimistic: bool = False
@@ -163,6 +168,8 @@ class O2OTD3Config(FeaturePolicyConfig):
             raise ValueError(f"bc_weight_floor={self.bc_weight_floor}: use a weight in [0, 1]")
         if not 0.0 <= self.her_ratio <= 1.0:
             raise ValueError(f"her_ratio={self.her_ratio}: use a fraction in [0, 1]")
+        if self.separate_bc_actor and not self.best_of_actors:
+            raise ValueError("separate_bc_actor trains best_of_actors' second actor: set best_of_actors=true")
         if self.her_ratio and self.n_step > 1:
             raise ValueError("her_ratio with n_step > 1 is not supported: relabel 1-step transitions")
         O2OSchedule(self.offline_steps, self.transition_steps)  # validates the step counts

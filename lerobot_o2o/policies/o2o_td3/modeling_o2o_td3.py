@@ -57,7 +57,12 @@ class O2OTD3Policy(FeaturePolicy):
         # second actor of best_of_actors. Part of the state dict, so a resumed run keeps it.
         self.actor_offline = None
         if config.anchor_offline_actor or config.best_of_actors:
-            self.actor_offline = copy.deepcopy(self.actor).requires_grad_(False)
+            # (separate_bc_actor: its own initialisation, trained offline by BC)
+            self.actor_offline = (
+                nn.Sequential(mlp(self.actor_obs_dim, self.action_dim, config.hidden_dims), nn.Tanh())
+                if config.separate_bc_actor
+                else copy.deepcopy(self.actor).requires_grad_(False)
+            )
             self.register_buffer("anchor_set", torch.zeros((), dtype=torch.bool))
         # ... and, with anchor_frozen_encoder, the end-of-offline encoder it reads (set with the anchor).
         self.encoder_offline = None
@@ -79,7 +84,10 @@ class O2OTD3Policy(FeaturePolicy):
                 f"encoder_offline.{k[8:]}": v for k, v in state_dict.items() if k.startswith("encoder.")
             }
             state_dict = {**state_dict, **copies}
-        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+        result = super().load_state_dict(state_dict, strict=strict, assign=assign)
+        if self.config.separate_bc_actor and self.anchor_set:  # a resumed online run: the BC actor is frozen
+            self.actor_offline.requires_grad_(False)
+        return result
 
     # -- acting ------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -90,8 +98,14 @@ class O2OTD3Policy(FeaturePolicy):
 
     @property
     def uses_best_of_actors(self) -> bool:
-        """best_of_actors once the end-of-offline actor is frozen (until then both actors are one)."""
-        return self.config.best_of_actors and bool(self.anchor_set)
+        """best_of_actors once the end-of-offline actor is frozen (until then both actors are one), or
+        throughout with separate_bc_actor (the BC actor is its own from the start)."""
+        return self.config.best_of_actors and (bool(self.anchor_set) or self.config.separate_bc_actor)
+
+    def needs_recorded_goals(self, t: int) -> bool:
+        """Whether the update at schedule time ``t`` reads the batch's recorded goals beside HER's."""
+        cfg = self.config
+        return cfg.actor_recorded_goals or (cfg.separate_bc_actor and self.schedule.phase(t) == "offline")
 
     def better_of(self, features: Tensor, action: Tensor, offline: Tensor | None = None) -> Tensor:
         """IBRL's choice: per sample, ``action`` or the end-of-offline actor's (``offline``, or its
@@ -172,7 +186,10 @@ class O2OTD3Policy(FeaturePolicy):
         """At the first online update: the end-of-offline actor (and its encoder) become the anchor."""
         if self.actor_offline is None or self.anchor_set:
             return
-        self.actor_offline.load_state_dict(self.actor.state_dict())
+        if self.config.separate_bc_actor:  # the BC actor is trained: freeze it as it is
+            self.actor_offline.requires_grad_(False)
+        else:
+            self.actor_offline.load_state_dict(self.actor.state_dict())
         if self.encoder_offline is not None:
             self.encoder_offline.load_state_dict(self.encoder.state_dict())
         self.anchor_set.fill_(True)
@@ -198,7 +215,7 @@ class O2OTD3Policy(FeaturePolicy):
             obs, next_obs = self.replay_observations(b)
         # the actor at the recorded goals: hindsight goals train the critics only
         recorded = b.recorded_obs is not None and cfg.actor_recorded_goals and b.obs_frames is None
-        return self.td3_loss(
+        loss, info = self.td3_loss(
             obs,
             b.action,
             b.reward,
@@ -214,6 +231,20 @@ class O2OTD3Policy(FeaturePolicy):
             after_handover=phase == "online",
             actor_obs=self.stored_features(b.recorded_obs) if recorded else None,
         )
+        if cfg.separate_bc_actor and offline and self._actor_updated:
+            stored = b.recorded_obs if b.recorded_obs is not None and b.obs_frames is None else None
+            loss = loss + self.bc_actor_loss(obs if stored is None else self.stored_features(stored), b, info)
+        return loss, info
+
+    def bc_actor_loss(self, obs: Tensor, b: Batch | dict, info: dict[str, float]) -> Tensor:
+        """separate_bc_actor's offline loss, on the actor's update schedule: pure BC (with the action
+        penalty) on the demo samples of ``obs`` (their recorded goals) -- the pure-BC reference's objective."""
+        action, is_demo = (b["action"], b.get("is_demo")) if isinstance(b, dict) else (b.action, b.is_demo)
+        pi = self.actor_offline(self.actor_input(obs.detach()))
+        demo = torch.ones(len(pi), dtype=torch.bool, device=pi.device) if is_demo is None else is_demo
+        bc = (((pi - action) ** 2).mean(-1) * demo.float()).sum() / demo.float().sum().clamp(min=1.0)
+        info["bc_actor_mse"] = bc.item()
+        return bc + self.config.action_l2 * (pi**2).mean()
 
     def schedule_values(self, t: int) -> dict[str, float | str]:
         return {
@@ -359,12 +390,12 @@ class O2OTD3Policy(FeaturePolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """``lerobot-train``'s offline step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
-        t = int(self.num_updates) + 1
-        return self.td3_loss(
-            **self.lerobot_train_batch(batch),
-            bc_weight=self.bc_weight(t),
-            offline=t <= self.config.offline_steps,
-        )
+        t, inputs = int(self.num_updates) + 1, self.lerobot_train_batch(batch)
+        offline = t <= self.config.offline_steps
+        loss, info = self.td3_loss(**inputs, bc_weight=self.bc_weight(t), offline=offline)
+        if self.config.separate_bc_actor and offline and self._actor_updated:
+            loss = loss + self.bc_actor_loss(inputs["obs"], inputs, info)  # (the dataset holds demos only)
+        return loss, info
 
     def update(self) -> None:
         """After each optimizer step: count it, and soft-update the targets when the actor was updated."""
