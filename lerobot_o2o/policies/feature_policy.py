@@ -277,6 +277,17 @@ def _stat(stats: dict[str, dict[str, Any]], key: str, name: str) -> Tensor:
     return torch.as_tensor(np.asarray(stats[key][name], dtype=np.float32)).reshape(-1)
 
 
+@torch.no_grad()
+def soft_update(net: nn.Module, target: nn.Module, tau: float) -> None:
+    """Polyak averaging, target <- target + tau * (net - target): one foreach kernel over all tensors."""
+    torch._foreach_lerp_(list(target.parameters()), [p.detach() for p in net.parameters()], tau)
+
+
+def adam(params, lr: float, **kwargs) -> torch.optim.Adam:
+    """Adam with the fused kernel: on CPU the per-tensor loop cost ~2.5 of a ~23 ms PickAndPlace update."""
+    return torch.optim.Adam(params, lr=lr, fused=True, **kwargs)
+
+
 def mlp(in_dim: int, out_dim: int, hidden: list[int], layer_norm: bool = False) -> nn.Sequential:
     layers: list[nn.Module] = []
     for h in hidden:
@@ -466,8 +477,7 @@ class FeaturePolicy(PreTrainedPolicy):
     @torch.no_grad()
     def update_encoder_target(self) -> None:
         if self.encoder_target is not None:
-            for p, p_target in zip(self.encoder.parameters(), self.encoder_target.parameters(), strict=True):
-                p_target.lerp_(p, self.config.encoder_tau)
+            soft_update(self.encoder, self.encoder_target, self.config.encoder_tau)
 
     # -- acting: subclasses give act (deterministic) and explore (the behaviour policy) -----------------
     def act(self, features: Tensor) -> Tensor:

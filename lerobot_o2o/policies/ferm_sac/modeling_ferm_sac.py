@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.func import functional_call
 
-from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, mlp
+from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, adam, mlp, soft_update
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
 
 if TYPE_CHECKING:
@@ -101,7 +101,7 @@ class FermSACPolicy(FeaturePolicy):
         if self.encoder is not None and cfg.finetune_encoder:
             trainable = [p for p in self.encoder.parameters() if p.requires_grad]  # frozen_conv_layers
             groups.append({"params": trainable, "lr": cfg.critic_lr})
-        return torch.optim.Adam(groups)
+        return adam(groups, cfg.critic_lr)
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         obs, next_obs = self.replay_observations(b)
@@ -147,10 +147,6 @@ class FermSACPolicy(FeaturePolicy):
     def update(self) -> None:
         """After each optimizer step: count it, soft-update the critic targets every target_update_freq."""
         if int(self.num_updates) % self.config.target_update_freq == 0:
-            with torch.no_grad():
-                for p, p_target in zip(
-                    self.critic.parameters(), self.critic_target.parameters(), strict=True
-                ):
-                    p_target.lerp_(p, self.config.critic_tau)
+            soft_update(self.critic, self.critic_target, self.config.critic_tau)
             self.update_encoder_target()
         self.num_updates += 1

@@ -29,7 +29,7 @@ from torch import Tensor, nn
 from torch.func import functional_call
 
 from lerobot_o2o.errors import ConfigError
-from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, mlp
+from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, adam, mlp, soft_update
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 
 if TYPE_CHECKING:
@@ -175,7 +175,8 @@ class O2OTD3Policy(FeaturePolicy):
 
     # -- learning ----------------------------------------------------------------------------------
     def make_optimizer(self) -> torch.optim.Optimizer:
-        return self.config.get_optimizer_preset().build(self.get_optim_params())
+        preset = self.config.get_optimizer_preset()  # (lerobot-train builds the preset's own Adam)
+        return adam(self.get_optim_params(), preset.lr, betas=preset.betas, eps=preset.eps)
 
     def is_actor_step(self, update_actor: bool = True) -> bool:
         """Whether this update trains the actor: TD3's delayed policy update (every ``policy_delay``)."""
@@ -403,10 +404,7 @@ class O2OTD3Policy(FeaturePolicy):
             self.actor_target.load_state_dict(self.actor.state_dict())
             self._copy_actor_target = False
         elif self._actor_updated:
-            tau = self.config.tau
-            with torch.no_grad():
-                for net, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
-                    for p, p_target in zip(net.parameters(), target.parameters(), strict=True):
-                        p_target.lerp_(p, tau)
+            soft_update(self.actor, self.actor_target, self.config.tau)
+            soft_update(self.critic, self.critic_target, self.config.tau)
             self.update_encoder_target()
         self.num_updates += 1
