@@ -18,6 +18,7 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   method_actor_recorded     the method with policy.actor_recorded_goals (hindsight goals for the critics only)
   method_actor_recorded_bc  the same with policy.offline_alpha 0: the actor clones offline, the critics learn
   method_bc_actor  the method with policy.separate_bc_actor (IBRL: a pure-BC actor beside the TD3+BC one)
+  method_bc_actor_pessimistic  the same, the two actions compared by the min over the critics
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
 ``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
@@ -47,6 +48,7 @@ VARIANTS = {
     "method_actor_recorded_bc": {"actor_recorded_goals": True, "offline_alpha": 0.0},
     # IBRL's pair: a second actor trained by pure BC beside the TD3+BC one, acting with the better of them
     "method_bc_actor": {"separate_bc_actor": True},
+    "method_bc_actor_pessimistic": {"separate_bc_actor": True, "best_of_actors_pessimistic": True},
 }
 # pure BC clones the demos' own goals: hindsight goals would relabel what it imitates
 PURE_BC = {"her_ratio": 0.0, "best_of_actors": False}
