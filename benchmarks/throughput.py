@@ -6,6 +6,7 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
     python benchmarks/throughput.py --part state --task pick_and_place  # the true-state recipe (~1 min)
     python benchmarks/throughput.py --part finetune # updates that fine-tune the encoder (~5 min)
     python benchmarks/throughput.py --part precision --encoder outputs/encoders/reach_expert  # fp32 vs bf16
+    python benchmarks/throughput.py --part encoder_cost --threads 2  # the encoder's share of a fine-tune update
     python benchmarks/throughput.py --part finetune --encoder outputs/encoders/reach_expert_keypoints_bf16 \
         --batch_size 128 --threads 2 --frozen_layers 0   # the o2o_finetune*_cpu cells' update
 
@@ -303,6 +304,53 @@ def precision_benchmark(repeats: int, encoder: Path) -> dict:
     return {"encoder": str(encoder), **out}
 
 
+ENCODER_SHAPES = (  # (image_size, crop_size, strided_layers, num_filters): FERM's, then cheaper ones
+    (100, 84, 1, 32),
+    (100, 84, 2, 32),
+    (100, 84, 2, 16),
+    (64, 56, 1, 32),
+    (64, 56, 2, 32),
+    (64, 56, 2, 16),
+)
+
+
+def encoder_cost_benchmark(repeats: int, batch_size: int = 128) -> dict:
+    """The encoder's share of one fine-tuning update, per input size and architecture (random weights, random
+    frames of the three stacked views; the cost does not depend on the content): the trained encoder's
+    forward + backward on ``batch_size`` random crops and the target encoder's forward on as many, in float32
+    and with the convs in channels-last memory format."""
+    from lerobot_o2o.encoders.config import CurlConfig
+    from lerobot_o2o.encoders.model import CameraEncoder
+
+    out = {}
+    for image, crop, strided, filters in ENCODER_SHAPES:
+        config = CurlConfig(
+            image_size=image,
+            crop_size=crop,
+            strided_layers=strided,
+            num_filters=filters,
+            readout="spatial_softmax",
+        )
+        frames = torch.randint(0, 256, (batch_size, 9, image, image), dtype=torch.uint8)
+        for channels_last in (False, True):
+            model, target = CameraEncoder(config), CameraEncoder(config).requires_grad_(False)
+            if channels_last:
+                model, target = (m.to(memory_format=torch.channels_last) for m in (model, target))
+
+            def update(model=model, target=target, frames=frames):
+                model.zero_grad(set_to_none=True)
+                model.encode_stacked(frames, random_crop=True).sum().backward()
+                with torch.no_grad():
+                    target.encode_stacked(frames, random_crop=True)
+
+            name = f"{image}px/crop{crop}/strided{strided}/filters{filters}" + (
+                "/channels_last" if channels_last else ""
+            )
+            out[name] = round(_time(update, repeats, warmup=2), 1)
+            print(f"{name}: {out[name]} ms", flush=True)
+    return {"ms_encoder_share_of_update": out, "batch": batch_size, "threads": torch.get_num_threads()}
+
+
 def main() -> None:
     sys.path.insert(0, str(ROOT))
     import lerobot_policy_o2o  # noqa: F401
@@ -311,7 +359,9 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--part", choices=["updates", "e2e", "state", "finetune", "precision", "all"], default="all"
+        "--part",
+        choices=["updates", "e2e", "state", "finetune", "precision", "encoder_cost", "all"],
+        default="all",
     )
     parser.add_argument("--task", default="pick_and_place", help="the state part's task")
     parser.add_argument(
@@ -356,6 +406,9 @@ def main() -> None:
         result[key] = finetune_benchmark(max(args.repeats // 10, 3), args.encoder, args.batch_size, settings)
     if args.part == "precision":  # ~1 min
         result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
+    if args.part == "encoder_cost":  # ~1 min
+        key = "encoder_cost" + ("" if args.threads == 1 else f"/threads{args.threads}")
+        result[key] = encoder_cost_benchmark(max(args.repeats // 10, 3))
     result["note"] = (
         "medians on this machine kind (2 CPU cores); other jobs may have shared the cores: compare within one run"
     )
