@@ -6,13 +6,14 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_o2o.data import record as rec
 from lerobot_o2o.data.record import RECORDING_INFO, RecordingSpec, record
 from lerobot_o2o.scripts import record as record_cli
 
-SIZE = 84  # the smallest size the recorder accepts (the crop size): keeps the tests fast
+SIZE = 64  # small frames keep the tests fast (an encoder pretrained on them crops 56 px or less)
 
 
 @pytest.fixture(scope="module")
@@ -139,8 +140,8 @@ def test_expert_that_keeps_failing_stops_with_a_message(tmp_path, monkeypatch):
         (["--task=stack"], "unknown task 'stack': choose one of reach, push, pick_and_place"),
         (["--cameras=[global,top]"], "invalid cameras ['global', 'top']"),
         (
-            ["--image_size=64"],
-            "image_size=64 is below the encoder's 84 px random crop: use --image_size >= 84",
+            ["--image_size=12"],
+            "image_size=12 is below the encoder's smallest crop (16 px): use --image_size >= 16",
         ),
         (["--mode=random"], "unknown mode 'random'"),
     ],
@@ -152,6 +153,23 @@ def test_cli_rejects_bad_input_with_one_line(args, message, capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert err.startswith("lerobot-o2o-record: error: ") and message in err and "\n" not in err
     assert not (tmp_path / "x").exists()
+
+
+def test_small_frames_pretrain_an_encoder_that_crops_less(reach_dataset, tmp_path, capsys):
+    from lerobot_o2o.encoders import FrozenEncoder
+    from lerobot_o2o.scripts import pretrain as pretrain_cli
+
+    out = tmp_path / "encoder"
+    tiny = ["--curl.updates=2", "--curl.batch_size=16", "--curl.num_filters=8", "--curl.feature_dim=32"]
+    args = [f"--dataset.root={reach_dataset.root}", f"--output_dir={out}", f"--curl.image_size={SIZE}", *tiny]
+    with pytest.raises(SystemExit):  # the default 84 px crop does not fit: the error names the fix
+        pretrain_cli.main(args)
+    assert "pass a --curl.crop_size <= image_size" in capsys.readouterr().err
+    pretrain_cli.main([*args, "--curl.crop_size=56"])
+    encoder = FrozenEncoder.from_pretrained(out)
+    frame = LeRobotDataset("test/reach_expert", root=reach_dataset.root, video_backend="pyav")[0]
+    features = encoder.encode({k: v[None] for k, v in frame.items() if k.startswith("observation.images.")})
+    assert features.shape == (1, 32) and torch.isfinite(features).all()  # the three views stacked
 
 
 def test_cli_refuses_an_existing_folder_before_rendering(tmp_path):

@@ -54,7 +54,7 @@ class RecordingSpec:
     num_episodes: int = 10  # episodes kept in the dataset
     seed: int = 0  # episode k (counting attempts) is reset with seed + k
     cameras: list[str] = field(default_factory=lambda: list(CAMERA_NAMES))
-    image_size: int = 100  # square render size; CURL crops 84 from it
+    image_size: int = 100  # square render size; the encoder crops curl.crop_size (84) px from it
     camera_rig: str = DEFAULT_RIG  # envs/cameras.py RIGS (written to the recording note; training checks it)
     multisampling: bool = False  # MSAA 4x (~2x render cost)
     max_attempts: int | None = None  # give up after this many episodes (default: 3 * num_episodes + 10)

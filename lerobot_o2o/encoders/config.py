@@ -89,7 +89,8 @@ class CurlConfig:
         if self.image_size < self.crop_size:
             raise ValueError(
                 f"image_size={self.image_size} is smaller than crop_size={self.crop_size}: the encoder crops "
-                f"{self.crop_size} px out of each image, so use image_size >= crop_size (default 100 -> 84)"
+                f"{self.crop_size} px out of each image: pass a --curl.crop_size <= image_size (default 100 -> 84; "
+                f"64 -> 56)"
             )
         if self.max_shift is not None and self.max_shift < 0:
             raise ValueError(f"max_shift={self.max_shift} must be >= 0, or null for CURL's unrestricted crop")

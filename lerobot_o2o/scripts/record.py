@@ -21,7 +21,9 @@ from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
 from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.scripts.cli import run_cli
 
-CROP_SIZE = 84  # the CURL / FERM random-crop size the recorded images are meant for
+# The smallest crop the 4-layer CNN takes (encoders/config.py); pretraining picks the crop (84 by default,
+# CURL / FERM's), so images below 84 px need --curl.crop_size <= image_size there.
+MIN_IMAGE_SIZE = 16
 
 
 @dataclass
@@ -40,7 +42,7 @@ class RecordConfig:
     num_episodes: int = 10  # episodes in the dataset (the paper uses 10 demos)
     seed: int = 0  # episode attempt k is reset with seed + k
     cameras: list[str] = field(default_factory=lambda: list(CAMERA_NAMES))  # global,wrist = no GSI
-    image_size: int = 100  # square render size; must be >= the 84 px crop the encoder takes
+    image_size: int = 100  # square render size; the encoder crops curl.crop_size (84) px out of it
     camera_rig: str = DEFAULT_RIG  # envs/cameras.py RIGS: the global camera's framing and the goal marker
     multisampling: bool = False  # MSAA 4x (smoother edges, ~2x render cost)
     max_attempts: int | None = None  # give up after this many episodes (default 3 * num_episodes + 10)
@@ -51,10 +53,10 @@ class RecordConfig:
         check_task(self.task)
         self.cameras = list(check_cameras(self.cameras))
         check_rig(self.camera_rig)
-        if self.image_size < CROP_SIZE:
+        if self.image_size < MIN_IMAGE_SIZE:
             raise ConfigError(
-                f"image_size={self.image_size} is below the encoder's {CROP_SIZE} px random crop: "
-                f"use --image_size >= {CROP_SIZE} (default 100)"
+                f"image_size={self.image_size} is below the encoder's smallest crop ({MIN_IMAGE_SIZE} px): "
+                f"use --image_size >= {MIN_IMAGE_SIZE} (default 100)"
             )
         name = f"{self.task}_{self.mode}"
         self.dataset.repo_id = self.dataset.repo_id or f"lerobot_o2o/{name}"
