@@ -380,7 +380,9 @@ def main() -> None:
         help="the fine-tuning part's frozen_conv_layers settings (default: the frozen encoder, then 4 ... 0)",
     )
     parser.add_argument("--online_steps", type=int, default=500)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (the trainer's default is 1)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads (the trainer's default from pixels is 1)"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "throughput.json")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)

@@ -278,6 +278,20 @@ def test_resume_with_a_changed_config_is_refused(tmp_path):
     assert json.loads((tmp_path / "run" / "train_config.json").read_text())["batch_size"] == 32  # kept
 
 
+def test_torch_threads_auto_uses_every_core_from_state_and_one_beside_the_renderer(smoke_run, tmp_path):
+    import os
+
+    from lerobot_o2o.rl.trainer import _torch_threads
+
+    summary = json.loads((smoke_run / "summary.json").read_text())
+    assert summary["torch_threads"] == len(os.sched_getaffinity(0))  # the smoke run: state, torch_threads 0
+    pixels = small_config(tmp_path / "run")
+    pixels.policy.encoder_path = "outputs/encoders/reach_expert"
+    assert _torch_threads(pixels) == 1
+    pixels.torch_threads = 3
+    assert _torch_threads(pixels) == 3
+
+
 def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tmp_path):
     from lerobot_o2o.rl.trainer import train
 

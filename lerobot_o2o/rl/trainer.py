@@ -22,6 +22,7 @@ import csv
 import json
 import logging
 import math
+import os
 import random
 import shutil
 import time
@@ -109,9 +110,11 @@ class TrainConfig:
     # A run directory or its checkpoint/ folder; copy it first if that run is still writing checkpoints.
     branch_from: str | None = None
     log_every: int = 500  # updates between training-metric log lines
-    # torch intra-op threads. 1 by default: the renderer shares the two cores, and with one other CPU-bound
-    # process an update took 19.0 ms on 2 threads vs 8.4 ms on 1 (idle: 4.8 vs 7.4; experiments/torch_threads.py).
-    torch_threads: int = 1
+    # torch intra-op threads; 0 = auto: one per core from true state (alone on 2 cores a short PickAndPlace
+    # run took 68 s on 2 threads, 88 s on 1), 1 from pixels, where the renderer shares the cores (beside one
+    # other CPU-bound process an update took 19.0 ms on 2 threads vs 8.4 ms on 1; experiments/torch_threads.py).
+    # Pass 1 when runs share the cores.
+    torch_threads: int = 0
 
     def __post_init__(self):
         from lerobot_o2o.envs import check_task
@@ -127,7 +130,7 @@ class TrainConfig:
             "updates_per_step": 1,
             "checkpoint_every": 1,
             "log_every": 1,
-            "torch_threads": 1,
+            "torch_threads": 0,
             "eval.every": 1,
             "eval.episodes": 1,
         }
@@ -138,6 +141,13 @@ class TrainConfig:
                 raise ValueError(f"--{name}={value}: use {low} or more")
         if self.demo_ratio is not None and not 0.0 <= self.demo_ratio <= 1.0:
             raise ValueError(f"--demo_ratio={self.demo_ratio}: a fraction in [0, 1], or null (uniform)")
+
+
+def _torch_threads(cfg: TrainConfig) -> int:
+    """``cfg.torch_threads``, or for 0 (auto) one per usable core from true state and 1 from pixels."""
+    if cfg.torch_threads:
+        return cfg.torch_threads
+    return 1 if cfg.policy.encoder_path else len(os.sched_getaffinity(0))
 
 
 def _seed_everything(seed: int) -> None:
@@ -182,7 +192,7 @@ class Trainer:
         self.cfg = cfg
         self.out = Path(cfg.output_dir)
         _seed_everything(cfg.seed)
-        torch.set_num_threads(cfg.torch_threads)
+        torch.set_num_threads(_torch_threads(cfg))
         self.rng = np.random.default_rng(cfg.seed)
 
         self.dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
@@ -614,6 +624,7 @@ def train(cfg: TrainConfig) -> Path:
         "offline_end_success": next(r["success"] for r in trainer.eval_rows if r["env_step"] == 0),
         "seconds": time.perf_counter() - start,  # this process's wall time, from env step started_at
         "started_at_env_step": started_at,
+        "torch_threads": torch.get_num_threads(),
         **getattr(trainer, "throughput", {}),
     }
     write_json(out / "summary.json", summary)
