@@ -228,10 +228,15 @@ FINETUNE_SETTINGS = (None, 4, 3, 2, 1, 0)  # the frozen encoder, then frozen_con
 
 
 def finetune_benchmark(
-    repeats: int, encoder: Path, batch_size: int = 256, settings: tuple = FINETUNE_SETTINGS
+    repeats: int,
+    encoder: Path,
+    batch_size: int = 256,
+    settings: tuple = FINETUNE_SETTINGS,
+    dataset: Path = ROOT / "datasets" / "reach_expert",
 ) -> dict:
     """ms per O2O-TD3 update (Reach demos in the buffer) per setting: None = the encoder frozen (stored
-    features), k = fine-tuned through the critic with its first k convs frozen (stored maps; 0: images)."""
+    features), k = fine-tuned through the critic with its first k convs frozen (stored maps; 0: images).
+    ``dataset`` holds the demos, recorded at the encoder's image size."""
     from lerobot_o2o.rl.trainer import DatasetConfig, TrainConfig, Trainer
 
     if not encoder.exists():
@@ -241,7 +246,7 @@ def finetune_benchmark(
         with tempfile.TemporaryDirectory() as tmp:
             cfg = TrainConfig(
                 task="reach",
-                dataset=DatasetConfig(root=str(ROOT / "datasets" / "reach_expert")),
+                dataset=DatasetConfig(root=str(dataset)),
                 output_dir=str(Path(tmp) / "run"),
                 torch_threads=torch.get_num_threads(),
                 batch_size=batch_size,
@@ -317,8 +322,8 @@ ENCODER_SHAPES = (  # (image_size, crop_size, strided_layers, num_filters): FERM
 def encoder_cost_benchmark(repeats: int, batch_size: int = 128) -> dict:
     """The encoder's share of one fine-tuning update, per input size and architecture (random weights, random
     frames of the three stacked views; the cost does not depend on the content): the trained encoder's
-    forward + backward on ``batch_size`` random crops and the target encoder's forward on as many, in float32
-    and with the convs in channels-last memory format."""
+    forward + backward on ``batch_size`` random crops and the target encoder's forward on as many, in float32,
+    with and without ``channels_last``."""
     from lerobot_o2o.encoders.config import CurlConfig
     from lerobot_o2o.encoders.model import CameraEncoder
 
@@ -333,9 +338,8 @@ def encoder_cost_benchmark(repeats: int, batch_size: int = 128) -> dict:
         )
         frames = torch.randint(0, 256, (batch_size, 9, image, image), dtype=torch.uint8)
         for channels_last in (False, True):
+            config.channels_last = channels_last
             model, target = CameraEncoder(config), CameraEncoder(config).requires_grad_(False)
-            if channels_last:
-                model, target = (m.to(memory_format=torch.channels_last) for m in (model, target))
 
             def update(model=model, target=target, frames=frames):
                 model.zero_grad(set_to_none=True)
@@ -379,6 +383,12 @@ def main() -> None:
         default=None,
         help="the fine-tuning part's frozen_conv_layers settings (default: the frozen encoder, then 4 ... 0)",
     )
+    parser.add_argument(
+        "--dataset",
+        type=Path,
+        default=ROOT / "datasets" / "reach_expert",
+        help="the fine-tuning part's Reach demos, at the encoder's image size (e.g. one recorded with --image_size=64)",
+    )
     parser.add_argument("--online_steps", type=int, default=500)
     parser.add_argument(
         "--threads", type=int, default=1, help="torch threads (the trainer's default from pixels is 1)"
@@ -405,7 +415,9 @@ def main() -> None:
         key += "" if args.threads == 1 else f"/threads{args.threads}"
         # runs that differ only in the frozen layers are different cells
         key += "" if args.frozen_layers is None else "/frozen" + "-".join(map(str, settings))
-        result[key] = finetune_benchmark(max(args.repeats // 10, 3), args.encoder, args.batch_size, settings)
+        result[key] = finetune_benchmark(
+            max(args.repeats // 10, 3), args.encoder, args.batch_size, settings, args.dataset
+        )
     if args.part == "precision":  # ~1 min
         result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
     if args.part == "encoder_cost":  # ~1 min

@@ -15,7 +15,7 @@ from lerobot_o2o.encoders import CurlConfig, CurlModel, FrozenEncoder
 from lerobot_o2o.encoders.augment import center_crop, random_crop
 from lerobot_o2o.encoders.checkpoint import push_encoder
 from lerobot_o2o.encoders.dataset import load_frames
-from lerobot_o2o.encoders.model import CameraEncoder, SpatialSoftmax
+from lerobot_o2o.encoders.model import CameraEncoder, PixelEncoder, SpatialSoftmax
 from lerobot_o2o.encoders.pretrain import pretrain, write_output
 from lerobot_o2o.scripts import pretrain as pretrain_cli
 
@@ -150,6 +150,25 @@ def test_default_encoder_is_the_ferm_architecture():
     assert encoder.fc.in_features == 32 * 35 * 35 and encoder.fc.out_features == 256
     out = encoder(torch.zeros(2, 9, 84, 84, dtype=torch.uint8))
     assert out.shape == (2, 256)
+
+
+@pytest.mark.parametrize("readout", ["flatten", "spatial_softmax"])
+def test_channels_last_convs_compute_the_same_features_and_gradients(readout):
+    torch.manual_seed(0)
+    standard = PixelEncoder(tiny_config(readout=readout, strided_layers=2))
+    nhwc = PixelEncoder(tiny_config(readout=readout, strided_layers=2, channels_last=True))
+    nhwc.load_state_dict(standard.state_dict())
+    crops = torch.randint(
+        0, 256, (6, 9, CROP, CROP), dtype=torch.uint8, generator=torch.Generator().manual_seed(0)
+    )
+    out_standard, out_nhwc = standard(crops), nhwc(crops)
+    torch.testing.assert_close(
+        out_nhwc, out_standard, rtol=1e-4, atol=1e-5
+    )  # other kernels: last bits differ
+    out_standard.square().sum().backward()
+    out_nhwc.square().sum().backward()
+    for a, b in zip(standard.parameters(), nhwc.parameters(), strict=True):
+        torch.testing.assert_close(b.grad, a.grad, rtol=1e-3, atol=1e-4 * a.grad.abs().max().item())
 
 
 def test_spatial_softmax_reads_the_position_of_what_a_map_lights_up():

@@ -70,6 +70,7 @@ class PixelEncoder(nn.Module):
         super().__init__()
         self.per_view = config.views == "per_view"
         self.autocast_bf16 = config.autocast_bf16
+        self.channels_last = config.channels_last or config.autocast_bf16
         self.num_views = len(config.cameras)
         in_channels = 3 if self.per_view else config.in_channels
         self.convs = nn.ModuleList(
@@ -132,9 +133,9 @@ class PixelEncoder(nn.Module):
         x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
         if self.per_view:
             x = x.reshape(x.shape[0] * self.num_views, -1, *x.shape[-2:])
-        # oneDNN's bf16 convs skip a reorder per layer on NHWC input: a fine-tuning update of the keypoint
-        # encoder (batch 128, 2 threads) went 320 -> 235 ms here. Same values; float32 keeps its layout.
-        return x.contiguous(memory_format=torch.channels_last) if self.autocast_bf16 else x
+        # oneDNN's convs skip a reorder per layer on NHWC input: a bf16 fine-tuning update of the keypoint
+        # encoder (batch 128, 2 threads) went 320 -> 235 ms here; float32 only with `channels_last`.
+        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
 
     def head_modules(self, first_layer: int | None = None) -> list[nn.Module]:
         """What :meth:`head` runs from ``first_layer``: the convs left, the readout, Linear and LayerNorm."""
