@@ -311,16 +311,6 @@ def test_encode_accepts_channels_last_numpy_floats_and_any_leading_shape(checkpo
     assert torch.equal(encoder.encode({**batch, "observation.state": torch.zeros(6, 10)}), expected)
 
 
-def test_random_crop_features_encode_the_crops_forward_would_draw_in_one_pass(checkpoint, frames):
-    encoder = FrozenEncoder.from_pretrained(checkpoint).module(trainable=False)
-    images = {c: frames.images[c][:5] for c in CAMERAS}
-    one_pass = encoder.random_crop_features(images, 4, torch.Generator().manual_seed(3))
-    generator = torch.Generator().manual_seed(3)
-    per_crop = torch.stack([encoder(images, random_crop=True, generator=generator) for _ in range(4)], dim=1)
-    assert one_pass.shape == (5, 4, 32)
-    torch.testing.assert_close(one_pass, per_crop, rtol=1e-5, atol=1e-5)  # the same crops, batched
-
-
 def test_random_crop_features_vary_centre_crop_features_do_not(checkpoint, frames):
     encoder = FrozenEncoder.from_pretrained(checkpoint)
     chw = {c: frames.images[c][:6] for c in CAMERAS}

@@ -234,18 +234,6 @@ class CameraEncoder(nn.Module):
             crops = augment.center_crop(flat, size)
         return self.encoder(crops).reshape(*lead, self.config.feature_dim)
 
-    def random_crop_features(
-        self, images: Mapping[str, torch.Tensor], num_crops: int, generator: torch.Generator | None = None
-    ) -> torch.Tensor:
-        """``(N, num_crops, feature_dim)``: ``num_crops`` random crops of each of N frames, the crops drawn
-        as ``num_crops`` calls of ``forward(random_crop=True)`` draw them, encoded in one pass: FERM's
-        flattened readout is a 10M-weight Linear, read once per pass instead of once per crop."""
-        stacked = stack_views(images, self.config.cameras, self.config.image_size).to(self._device)
-        flat = stacked.reshape(-1, *stacked.shape[-3:])
-        size, shift = self.config.crop_size, self.config.max_shift
-        crops = torch.stack([augment.random_crop(flat, size, generator, shift) for _ in range(num_crops)], 1)
-        return self.encoder(crops.flatten(0, 1)).reshape(len(flat), num_crops, self.config.feature_dim)
-
     # -- frames stored once, cropped per sample (fine-tuning through the critic, rl/buffer.py) ------------
     def maps(self, stacked: torch.Tensor, layers: int) -> torch.Tensor:
         """Whole, uncropped stacked views ``(..., 3V, H, W)`` through the first ``layers`` convs (the frozen ones

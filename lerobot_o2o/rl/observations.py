@@ -59,8 +59,11 @@ class Featurizer:
         if not self.encodes_crops:
             return np.zeros((len(states), 1, 0), dtype=np.float16), states, stored
         images = {k: batch[k] for k in cfg.camera_keys}
-        crops = self.policy.encoder.random_crop_features(images, self.num_crops, self.generator)
-        return crops.cpu().numpy().astype(np.float16), states, stored
+        crops = [
+            self.policy.encoder(images, random_crop=True, generator=self.generator)
+            for _ in range(self.num_crops)
+        ]
+        return torch.stack(crops, dim=1).cpu().numpy().astype(np.float16), states, stored
 
     @torch.no_grad()
     def act(self, batch: dict[str, torch.Tensor]) -> np.ndarray:
