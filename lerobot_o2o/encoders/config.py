@@ -56,10 +56,10 @@ class CurlConfig:
     # on CPUs without them; features within ~1% of float32. Saved with the encoder, so pretraining, RL and
     # evaluation of one encoder use the same precision. False: float32 throughout (every result so far).
     autocast_bf16: bool = False
-    # Run the convs on channels-last (NHWC) input in float32 too (bf16 always does): the same values, and on
-    # this AMD CPU (2 threads, batch 128, forward + backward + target forward) 100 px, 2 strided layers, 16
-    # filters 202 -> 100 ms, 64 px 50 -> 40 ms (benchmarks/throughput.py --part encoder_cost). False: the
-    # layout of every result so far.
+    # Run the convs on channels-last (NHWC) input in float32 too (bf16 always does): the same values; on this
+    # AMD CPU (2 threads, batch 128) a fine-tuning update with 100 px frames, 2 strided layers and 16 filters
+    # took 147 ms instead of 197, at 64 px 69 instead of 61 (benchmarks/throughput.py --part finetune).
+    # False: the layout of every result so far.
     channels_last: bool = False
     # -- contrastive pretraining ----------------------------------------------------------------------
     # Key-encoder EMA rate per update: k <- (1 - tau) k + tau q. FERM's encoder_tau (0.05, with
