@@ -162,9 +162,8 @@ def test_channels_last_convs_compute_the_same_features_and_gradients(readout):
         0, 256, (6, 9, CROP, CROP), dtype=torch.uint8, generator=torch.Generator().manual_seed(0)
     )
     out_standard, out_nhwc = standard(crops), nhwc(crops)
-    torch.testing.assert_close(
-        out_nhwc, out_standard, rtol=1e-4, atol=1e-5
-    )  # other kernels: last bits differ
+    # other kernels: the last bits differ
+    torch.testing.assert_close(out_nhwc, out_standard, rtol=1e-4, atol=1e-5)
     out_standard.square().sum().backward()
     out_nhwc.square().sum().backward()
     for a, b in zip(standard.parameters(), nhwc.parameters(), strict=True):

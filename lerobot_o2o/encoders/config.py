@@ -15,6 +15,7 @@ from lerobot_o2o.envs import CAMERA_NAMES, check_cameras
 
 VIEW_COMBINATIONS = ("stacked", "per_view")
 READOUTS = ("flatten", "spatial_softmax")
+MIN_CROP_SIZE = 16  # the smallest crop the 4-layer CNN takes
 
 
 @dataclass
@@ -89,8 +90,10 @@ class CurlConfig:
 
     def __post_init__(self):
         self.cameras = list(check_cameras(self.cameras))
-        if self.crop_size < 16:
-            raise ValueError(f"crop_size={self.crop_size} is too small for the 4-layer CNN: use >= 16 (84)")
+        if self.crop_size < MIN_CROP_SIZE:
+            raise ValueError(
+                f"crop_size={self.crop_size} is too small for the 4-layer CNN: use >= {MIN_CROP_SIZE} (84)"
+            )
         if self.image_size < self.crop_size:
             raise ValueError(
                 f"image_size={self.image_size} is smaller than crop_size={self.crop_size}: the encoder crops "

@@ -16,14 +16,11 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lerobot_o2o.encoders.config import MIN_CROP_SIZE
 from lerobot_o2o.envs import CAMERA_NAMES, check_cameras, check_task
 from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
 from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.scripts.cli import run_cli
-
-# The smallest crop the 4-layer CNN takes (encoders/config.py); pretraining picks the crop (84 by default,
-# CURL / FERM's), so images below 84 px need --curl.crop_size <= image_size there.
-MIN_IMAGE_SIZE = 16
 
 
 @dataclass
@@ -53,10 +50,11 @@ class RecordConfig:
         check_task(self.task)
         self.cameras = list(check_cameras(self.cameras))
         check_rig(self.camera_rig)
-        if self.image_size < MIN_IMAGE_SIZE:
+        # pretraining picks the crop (84 by default, CURL / FERM's): below 84 px, --curl.crop_size <= image_size
+        if self.image_size < MIN_CROP_SIZE:
             raise ConfigError(
-                f"image_size={self.image_size} is below the encoder's smallest crop ({MIN_IMAGE_SIZE} px): "
-                f"use --image_size >= {MIN_IMAGE_SIZE} (default 100)"
+                f"image_size={self.image_size} is below the encoder's smallest crop ({MIN_CROP_SIZE} px): "
+                f"use --image_size >= {MIN_CROP_SIZE} (default 100)"
             )
         name = f"{self.task}_{self.mode}"
         self.dataset.repo_id = self.dataset.repo_id or f"lerobot_o2o/{name}"
