@@ -55,12 +55,14 @@ ENCODERS = ("expert", "non_expert", "random")
 HELDOUT_SEEDS = {"expert": 50000, "non_expert": 60000}
 
 
-def heldout_root(work_dir: Path, task: str, mode: str, episodes: int) -> Path:
+def heldout_root(work_dir: Path, task: str, mode: str, episodes: int, image_size: int = 100) -> Path:
     from lerobot_o2o.data.record import RecordingSpec, record
 
-    root = work_dir / "heldout" / f"{task}_{mode}"
+    root = work_dir / "heldout" / (f"{task}_{mode}" + ("" if image_size == 100 else f"_{image_size}"))
     if not (root / "meta" / "info.json").is_file():
-        spec = RecordingSpec(task=task, mode=mode, num_episodes=episodes, seed=HELDOUT_SEEDS[mode])
+        spec = RecordingSpec(
+            task=task, mode=mode, num_episodes=episodes, seed=HELDOUT_SEEDS[mode], image_size=image_size
+        )
         record(spec, repo_id=f"lerobot_o2o/{task}_{mode}_heldout", root=root, overwrite=root.exists())
     return root
 
@@ -344,9 +346,17 @@ def main() -> None:
     )
     parser.add_argument("--tag", default="folder", help="middle part of --encoders' cell keys")
     parser.add_argument(
+        "--image_size",
+        type=int,
+        default=100,
+        help="frame size of --encoders and --fit_datasets (held-out episodes are recorded at it)",
+    )
+    parser.add_argument(
         "--redo_throughput", action="store_true", help="re-time throughput (e.g. on a quiet machine)"
     )
     args = parser.parse_args()
+    if args.image_size != 100 and not args.encoders:
+        parser.error("--image_size other than 100 probes --encoders only (the pretrained cells are 100 px)")
     import logging
 
     import datasets
@@ -378,9 +388,10 @@ def main() -> None:
     def probe_data(task: str) -> ProbeData:
         cams = CAMERA_SETS["gsi"]
         fit_roots = args.fit_datasets or [data_dir / f"{task}_{m}" for m in HELDOUT_SEEDS]
-        fit = concat([load_frames(Path(root), cams, 100) for root in fit_roots])
-        heldout = [heldout_root(work_dir, task, m, args.heldout_episodes) for m in HELDOUT_SEEDS]
-        return ProbeData(fit, concat([load_frames(root, cams, 100) for root in heldout]))
+        size = args.image_size
+        fit = concat([load_frames(Path(root), cams, size) for root in fit_roots])
+        heldout = [heldout_root(work_dir, task, m, args.heldout_episodes, size) for m in HELDOUT_SEEDS]
+        return ProbeData(fit, concat([load_frames(root, cams, size) for root in heldout]))
 
     if args.encoders:  # only these folders: the quick check of a variant
         keys = []
