@@ -9,6 +9,9 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
     python benchmarks/throughput.py --part encoder_cost --threads 2  # the encoder's share of a fine-tune update
     python benchmarks/throughput.py --part finetune --encoder outputs/encoders/reach_expert_keypoints_bf16 \
         --batch_size 128 --threads 2 --frozen_layers 0   # the o2o_finetune*_cpu cells' update
+    python benchmarks/throughput.py --part collection --online_steps 1000 \
+        --collection_encoders outputs/encoders/reach_expert outputs/encoders/reach_expert_64 \
+        --dataset outputs/datasets/reach_expert_64   # pixel runs end to end against their render ceiling
 
 The batch: 256 (O2O-TD3's batch size) transitions of 266-d features (the frozen 256-d CURL output + the
 10-d robot state), 4-d actions. LeRobot's SAC (``lerobot.rl.algorithms.sac.SACAlgorithm`` with a
@@ -224,6 +227,51 @@ def end_to_end(online_steps: int) -> dict:
     return out
 
 
+COLLECTION_SETTINGS = {
+    # name: (the encoder's image size, policy fields); the encoders' weights do not change the cost
+    "frozen_100px": (100, {}),
+    "frozen_64px": (64, {}),
+    "finetune_64px_frozen2": (64, {"finetune_encoder": True, "frozen_conv_layers": 2}),
+}
+
+
+def collection(online_steps: int, encoders: dict[int, Path], datasets: dict[int, Path], threads: int) -> dict:
+    """Pixel training end to end on Reach (three views), the env in the trainer's process against its own
+    process (``env_process``): ``online_steps`` env steps with one 20-episode evaluation at the end (a
+    run's 1 per 1000 steps), against the collection ceiling that the same run measures (the training env's
+    own render+physics time per step)."""
+    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+    from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig, train
+
+    out = {}
+    for name, (size, fields) in COLLECTION_SETTINGS.items():
+        for env_process in (False, True):
+            policy = O2OTD3Config(
+                device="cpu", encoder_path=str(encoders[size]), offline_steps=10, transition_steps=0, **fields
+            )
+            with tempfile.TemporaryDirectory() as tmp:
+                cfg = TrainConfig(
+                    task="reach",
+                    dataset=DatasetConfig(root=str(datasets[size])),
+                    policy=policy,
+                    online_steps=online_steps,
+                    batch_size=128 if fields else 256,
+                    eval=EvalConfig(every=online_steps, episodes=20),
+                    checkpoint_every=10 * online_steps,
+                    output_dir=str(Path(tmp) / "run"),
+                    torch_threads=threads,
+                    env_process=env_process,
+                )
+                summary = json.loads((train(cfg) / "summary.json").read_text())
+            keys = ("online_env_steps_per_s", "collection_env_steps_per_s", "updates_per_s")
+            row = {k: round(summary[k], 1) for k in (*keys, "env_ceiling_steps_per_s")}
+            row["collection_share"] = round(summary["collection_share"], 3)
+            out[f"{name}/env_process_{'on' if env_process else 'off'}"] = row
+            print(name, "env_process", env_process, row, flush=True)
+    out["online_steps"], out["torch_threads"] = online_steps, threads
+    return out
+
+
 FINETUNE_SETTINGS = (None, 4, 3, 2, 1, 0)  # the frozen encoder, then frozen_conv_layers 4 ... 0
 
 
@@ -364,7 +412,7 @@ def main() -> None:
     )
     parser.add_argument(
         "--part",
-        choices=["updates", "e2e", "state", "finetune", "precision", "encoder_cost", "all"],
+        choices=["updates", "e2e", "state", "finetune", "precision", "encoder_cost", "collection", "all"],
         default="all",
     )
     parser.add_argument("--task", default="pick_and_place", help="the state part's task")
@@ -390,6 +438,16 @@ def main() -> None:
         help="the fine-tuning part's Reach demos, at the encoder's image size (e.g. one recorded with --image_size=64)",
     )
     parser.add_argument("--online_steps", type=int, default=500)
+    parser.add_argument(
+        "--collection_encoders",
+        type=Path,
+        nargs=2,
+        default=(
+            ROOT / "outputs" / "encoders" / "reach_expert",
+            ROOT / "outputs" / "encoders" / "reach_expert_64",
+        ),
+        help="the collection part's encoders at 100 px and at 64 px (16 filters, 2 strided convs)",
+    )
     parser.add_argument(
         "--threads", type=int, default=1, help="torch threads (the trainer's default from pixels is 1)"
     )
@@ -418,6 +476,10 @@ def main() -> None:
         result[key] = finetune_benchmark(
             max(args.repeats // 10, 3), args.encoder, args.batch_size, settings, args.dataset
         )
+    if args.part == "collection":  # ~5 min; encoders: any two at 100 and 64 px (e.g. --curl.updates=0)
+        encoders = {100: args.collection_encoders[0], 64: args.collection_encoders[1]}
+        datasets = {100: ROOT / "datasets" / "reach_expert", 64: args.dataset}
+        result["collection_reach"] = collection(args.online_steps, encoders, datasets, args.threads)
     if args.part == "precision":  # ~1 min
         result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
     if args.part == "encoder_cost":  # ~1 min

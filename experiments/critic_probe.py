@@ -46,13 +46,13 @@ def main() -> None:
     mean, raw_std = np.asarray(stats["mean"]), np.asarray(stats["std"])
     floored = np.maximum(raw_std, p.config.state_std_floor)
     raw_states = []
-    obs, _ = tr.env.reset(seed=12345)
+    obs, _ = tr.eval_envs[0].reset(seed=12345)
     for step in range(500):
         batch = tr.featurizer.lerobot_batch(obs)
-        obs, *_, terminated, truncated, _ = tr.env.step(tr.featurizer.act(batch)[0])
+        obs, *_, terminated, truncated, _ = tr.eval_envs[0].step(tr.featurizer.act(batch)[0])
         raw_states.append(obs["agent_pos"])
         if terminated or truncated:
-            obs, _ = tr.env.reset(seed=12345 + step)
+            obs, _ = tr.eval_envs[0].reset(seed=12345 + step)
     raw_states = np.stack(raw_states)
     for name, std in (("raw_std", raw_std), ("floored_std", floored)):
         z = np.abs((raw_states - mean) / (std + 1e-8))

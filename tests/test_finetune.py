@@ -275,3 +275,41 @@ def test_freeze_encoder_in_transition_stops_the_encoders_training_only_while_bc_
     policy = pixel_policy(tmp_path, freeze_encoder_in_transition=True, offline_steps=10, transition_steps=4)
     # the last offline update, the transition (bc_weight 0.75 ... 0.25), then bc_weight 0 and after
     assert_encoder_learns(policy, {10: True, 11: False, 13: False, 14: True, 20: True})
+
+
+def test_the_crops_of_a_stored_frame_are_independent_crops_encoded_in_one_call(tmp_path):
+    # frozen features (no fine-tuning): the buffer keeps K crops' features per frame, drawn in one batch
+    from lerobot_o2o.rl.observations import Featurizer
+
+    curl = CurlConfig(readout="spatial_softmax", **TINY)
+    torch.manual_seed(0)
+    save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
+    inputs = {f"observation.images.{c}": PolicyFeature(FeatureType.VISUAL, (3, 40, 40)) for c in CAMERAS}
+    inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (10,))
+    config = O2OTD3Config(
+        device="cpu",
+        push_to_hub=False,
+        input_features=inputs,
+        output_features=ACTION_OUTPUT,
+        encoder_path=str(tmp_path / "encoder"),
+    )
+    policy = O2OTD3Policy(config)
+    featurizer = Featurizer(policy, preprocessor=None, num_crops=3, seed=0)
+    frame = {k: torch.randint(0, 256, (1, 3, 40, 40), dtype=torch.uint8) for k in config.camera_keys}
+    batch = {k: v.expand(2, -1, -1, -1) for k, v in frame.items()} | {"observation.state": torch.zeros(2, 10)}
+    features, _, stored = featurizer.frames(batch)  # the same frame twice, 3 crops each
+    assert features.shape == (2, 3, 8) and stored is None
+    # every stored feature is the encoder's output on one of the frame's 9 x 9 crops, and no two share one
+    stacked = torch.cat([frame[f"observation.images.{c}"] for c in CAMERAS], dim=1).float() / 255
+    with torch.no_grad():
+        every_crop = torch.stack(
+            [
+                policy.encoder.encoder(stacked[..., y : y + 32, x : x + 32])[0]
+                for y in range(9)
+                for x in range(9)
+            ]
+        )
+    distance = torch.cdist(torch.from_numpy(features.reshape(6, 8)).float(), every_crop)
+    nearest = distance.min(dim=1)
+    assert nearest.values.max() < 1e-2  # (float16 storage)
+    assert len(set(nearest.indices.tolist())) == 6

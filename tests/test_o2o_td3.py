@@ -885,3 +885,42 @@ def test_a_checkpoint_with_a_field_the_code_no_longer_has_resumes_and_says_so(ca
     changed["policy"]["alpha"] = 0.1
     with pytest.raises(ValueError, match=r"the config changed \(policy.alpha\)"):
         check_continuation(Path("ckpt"), changed, now, now, 10, branching=False, extend=False)
+
+
+def test_the_env_in_its_own_process_gives_the_same_run_and_reports_the_collection_ceiling(
+    smoke_run, tmp_path
+):
+    # the smoke run steps its env in this process (auto, from true state); here a child process steps it,
+    # overlapped with the updates, and the mid-episode checkpoint (env step 30) snapshots it through the pipe
+    from lerobot_o2o.rl.trainer import train
+
+    cfg = small_config(tmp_path / "run", env_process=True)
+    out = train(cfg)
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    uninterrupted = [json.loads(line) for line in (smoke_run / "eval.jsonl").read_text().splitlines()]
+    assert rows == uninterrupted
+    summary = json.loads((out / "summary.json").read_text())
+    local = json.loads((smoke_run / "summary.json").read_text())
+    assert summary["env_process"] is True and local["env_process"] is False
+    for s in (summary, local):  # render+physics alone is faster than the whole loop
+        assert s["env_ceiling_steps_per_s"] > s["collection_env_steps_per_s"] >= s["online_env_steps_per_s"]
+        assert 0 < s["collection_share"] < 1
+
+
+def test_a_failing_env_process_says_what_failed():
+    import functools
+
+    from lerobot_o2o.rl.collector import EnvProcess
+    from lerobot_o2o.rl.evaluate import make_policy_env
+
+    cfg = state_config(O2OTD3Config)
+    env = EnvProcess(functools.partial(make_policy_env, "reach", cfg))
+    try:
+        env.reset(seed=0)
+        env.step_async(np.zeros(3))  # the env wants (4,) actions
+        with pytest.raises(RuntimeError, match=r"(?s)failed in 'step'.*shape \(4,\)"):
+            env.step_wait()
+        env.step_async(np.zeros(4))  # and it still serves the next step
+        assert env.step_wait()[0]["agent_pos"].shape == (10,)
+    finally:
+        env.close()

@@ -58,12 +58,14 @@ class Featurizer:
         stored = self.policy.replay_frames(batch).cpu().numpy() if self.stores_frames else None
         if not self.encodes_crops:
             return np.zeros((len(states), 1, 0), dtype=np.float16), states, stored
-        images = {k: batch[k] for k in cfg.camera_keys}
-        crops = [
-            self.policy.encoder(images, random_crop=True, generator=self.generator)
-            for _ in range(self.num_crops)
-        ]
-        return torch.stack(crops, dim=1).cpu().numpy().astype(np.float16), states, stored
+        # the K crops of every frame in one encoder call (an independent crop per sample): a quarter of the
+        # per-call overhead, ~half the time of K calls at batch 1 (one new frame per env step)
+        k = self.num_crops
+        images = {
+            key: batch[key].unsqueeze(1).expand(-1, k, *batch[key].shape[1:]) for key in cfg.camera_keys
+        }
+        crops = self.policy.encoder(images, random_crop=True, generator=self.generator)  # (N, K, feature_dim)
+        return crops.cpu().numpy().astype(np.float16), states, stored
 
     @torch.no_grad()
     def act(self, batch: dict[str, torch.Tensor]) -> np.ndarray:

@@ -19,6 +19,7 @@ one to a larger budget. The final policy is saved in LeRobot format under ``poli
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import logging
 import math
@@ -41,6 +42,7 @@ from lerobot_o2o.policies.feature_policy import STATE_KEYS
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.rl import checkpoint
 from lerobot_o2o.rl.buffer import Hindsight, ReplayBuffer
+from lerobot_o2o.rl.collector import EnvProcess, LocalEnv
 from lerobot_o2o.rl.curves import plot_learning_curve
 from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
 from lerobot_o2o.rl.train_stats import TrainStats
@@ -115,6 +117,10 @@ class TrainConfig:
     # other CPU-bound process an update took 19.0 ms on 2 threads vs 8.4 ms on 1; experiments/torch_threads.py).
     # Pass 1 when runs share the cores.
     torch_threads: int = 0
+    # Step the online env in its own process, overlapped with the updates (rl/collector.py). None = auto:
+    # on from pixels, where render+physics (~10 ms a step) costs about an update; off from true state (~1 ms).
+    # The transitions and the run's numbers are the same either way.
+    env_process: bool | None = None
 
     def __post_init__(self):
         from lerobot_o2o.envs import check_task
@@ -255,7 +261,7 @@ class Trainer:
             frame_shape,
             frame_dtype,
         )
-        self.env = self._make_env()
+        self.collector = self._make_collector()
         # one env per evaluation episode: they run side by side, the policy acting on all at once
         self.eval_envs = [self._make_env() for _ in range(cfg.eval.episodes)]
         self.hindsight = self._hindsight()
@@ -276,11 +282,24 @@ class Trainer:
 
         return getattr(load_encoder_config(pcfg.encoder_path), name)  # the weights load once, in the policy
 
-    def _make_env(self):
-        """The task env, at the dataset's image size (see ``make_policy_env``)."""
+    def _env_factory(self) -> functools.partial:
+        """Builds the task env at the dataset's image size (see ``make_policy_env``); pickles, for the env
+        process."""
         pcfg = self.cfg.policy
         size = self.dataset.meta.features[pcfg.camera_keys[0]]["shape"][0] if pcfg.uses_pixels else None
-        return make_policy_env(self.cfg.task, pcfg, size, pcfg.reads_environment_state, self.cfg.camera_rig)
+        return functools.partial(
+            make_policy_env, self.cfg.task, pcfg, size, pcfg.reads_environment_state, self.cfg.camera_rig
+        )
+
+    def _make_env(self):
+        return self._env_factory()()
+
+    def _make_collector(self) -> LocalEnv | EnvProcess:
+        """The online env: in its own process (``env_process``; auto: from pixels) or in this one."""
+        in_process = self.cfg.env_process
+        if in_process is None:
+            in_process = self.cfg.policy.uses_pixels
+        return EnvProcess(self._env_factory()) if in_process else LocalEnv(self._make_env())
 
     def _hindsight(self) -> Hindsight | None:
         """HER's relabelling spec from the policy's config (``her_ratio``), rewards from the env's own
@@ -295,7 +314,7 @@ class Trainer:
         else:
             achieved = state_input.columns("observation.state", GRIPPER_COLUMNS)
         desired = state_input.columns("observation.environment_state", GOAL_COLUMNS)
-        return Hindsight(ratio, achieved, desired, self.env.unwrapped.compute_reward)
+        return Hindsight(ratio, achieved, desired, self.eval_envs[0].unwrapped.compute_reward)
 
     def load_demos(self) -> None:
         """Every dataset episode becomes frames and transitions t -> t+1 (the last frame has no successor)."""
@@ -384,45 +403,59 @@ class Trainer:
         cfg, pcfg = self.cfg, self.policy.config
         first_step = self.env_steps  # > 0 after a resume: throughput counts this process's steps only
         if self.resumed_episode is not None:  # a checkpoint taken mid-episode: go on exactly from there
-            obs = self.env.unwrapped.restore(self.resumed_episode["env"])
-            self.env._elapsed_steps = self.resumed_episode["elapsed_steps"]
+            obs = self.collector.call("restore", self.resumed_episode["env"])
+            self.collector.elapsed_steps = self.resumed_episode["elapsed_steps"]
             current, batch = self.resumed_episode["frame"], self.featurizer.lerobot_batch(obs)
             self.resumed_episode = None
         else:
-            obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
+            obs, _ = self.collector.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
             current, batch = self._insert_frame(obs)
         self.current_frame = current
-        start, updates_time = time.perf_counter(), 0.0
+        start, updates_time, eval_time = time.perf_counter(), 0.0, 0.0
+        env_seconds_before = self.collector.env_seconds
         with tqdm(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
             while self.env_steps < cfg.online_steps:
                 t = pcfg.offline_steps + self.env_steps + 1  # the schedule's clock
                 action = self.featurizer.explore(batch, t, self.rng)[0]
-                obs, reward, terminated, truncated, step_info = self.env.step(action)
+                # the env steps (in its process: renders) while the updates run; they see the transitions
+                # up to the previous step's, whichever collector runs
+                self.collector.step_async(action)
+                tic = time.perf_counter()
+                for _ in range(cfg.updates_per_step):
+                    self.update(t)
+                updates_time += time.perf_counter() - tic
+                obs, reward, terminated, truncated, step_info = self.collector.step_wait()
                 nxt, batch = self._insert_frame(obs)
                 self.buffer.add_transition(current, action, reward, nxt, terminated)
                 current = nxt
                 if terminated or truncated:
                     self.train_stats.add_episode(step_info["is_success"])
-                    obs, _ = self.env.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
+                    obs, _ = self.collector.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
                     current, batch = self._insert_frame(obs)
                 self.current_frame = current
-                tic = time.perf_counter()
-                for _ in range(cfg.updates_per_step):
-                    self.update(t)
-                updates_time += time.perf_counter() - tic
                 self.env_steps += 1
                 bar.update(1)
                 if self.env_steps % cfg.eval.every == 0 or self.env_steps == cfg.online_steps:
+                    tic = time.perf_counter()
                     row = self.evaluate()
+                    eval_time += time.perf_counter() - tic
                     elapsed = time.perf_counter() - start
                     bar.set_postfix(success=f"{row['success']:.0%}", sps=f"{bar.n / max(elapsed, 1e-9):.0f}")
                 if self.env_steps % cfg.checkpoint_every == 0:
                     self.save_checkpoint()
         steps = cfg.online_steps - first_step
         if steps > 0:
+            elapsed = max(time.perf_counter() - start, 1e-9)
+            ceiling = steps / max(self.collector.env_seconds - env_seconds_before, 1e-9)
             self.throughput = {
-                "online_env_steps_per_s": steps / max(time.perf_counter() - start, 1e-9),
+                "online_env_steps_per_s": steps / elapsed,  # end to end, evaluations included
+                "collection_env_steps_per_s": steps / max(elapsed - eval_time, 1e-9),  # evaluations not
                 "updates_per_s": steps * cfg.updates_per_step / max(updates_time, 1e-9),
+                # the collection ceiling: the training env's own render+physics time per step, measured where
+                # it runs (the env process or this one), and the share of it the run achieved end to end
+                "env_ceiling_steps_per_s": ceiling,
+                "collection_share": steps / elapsed / ceiling,
+                "env_process": isinstance(self.collector, EnvProcess),
             }
 
     def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
@@ -480,8 +513,8 @@ class Trainer:
         if self.current_frame is None:
             return None
         return {
-            "env": self.env.unwrapped.snapshot(),
-            "elapsed_steps": self.env._elapsed_steps,
+            "env": self.collector.call("snapshot"),
+            "elapsed_steps": self.collector.elapsed_steps,
             "frame": self.current_frame,
         }
 
@@ -565,7 +598,7 @@ class Trainer:
         return plot_learning_curve(self.eval_rows, self.out / "learning_curve.png", title, trans)
 
     def close(self) -> None:
-        for env in (self.env, *self.eval_envs):
+        for env in (self.collector, *self.eval_envs):
             env.close()
 
 

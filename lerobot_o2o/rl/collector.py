@@ -1,0 +1,167 @@
+"""The online env behind a split step: ``step_async(action)`` starts a step, ``step_wait()`` returns it.
+
+The trainer runs its gradient updates between the two, so with :class:`EnvProcess` the simulator steps and
+renders on one core while the updates run on the other: from pixels a step's render+physics (~10 ms for
+three 100 px views) and an update cost about as much, and serially they add up. :class:`LocalEnv` keeps the
+env in the trainer's process (from true state a step is ~1 ms: a process hop buys nothing). Both feed the
+trainer the same transitions in the same order, so a run's numbers do not depend on which one it uses.
+
+Both count ``env_seconds``: the time the env itself spent in ``step`` and ``reset``, measured where it runs.
+``steps / env_seconds`` is the collection ceiling of the run: what render+physics alone would allow.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+
+class LocalEnv:
+    """The env in this process; ``step_async`` steps at once and ``step_wait`` hands the result back."""
+
+    def __init__(self, env):
+        self.env = env
+        self.env_seconds = 0.0
+        self._pending: tuple | None = None
+
+    def _timed(self, fn, *args, **kwargs):
+        tic = time.perf_counter()
+        out = fn(*args, **kwargs)
+        self.env_seconds += time.perf_counter() - tic
+        return out
+
+    def reset(self, seed: int):
+        return self._timed(self.env.reset, seed=seed)
+
+    def step_async(self, action) -> None:
+        self._pending = self._timed(self.env.step, action)
+
+    def step_wait(self):
+        out, self._pending = self._pending, None
+        return out
+
+    def call(self, method: str, *args) -> Any:
+        """A method of the unwrapped env (``snapshot``, ``restore``)."""
+        return getattr(self.env.unwrapped, method)(*args)
+
+    @property
+    def elapsed_steps(self) -> int:
+        return self.env._elapsed_steps  # (the TimeLimit wrapper's count: part of a mid-episode checkpoint)
+
+    @elapsed_steps.setter
+    def elapsed_steps(self, value: int) -> None:
+        self.env._elapsed_steps = value
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _serve(conn, make_env: Callable[[], Any]) -> None:
+    """The env process: build the env, then answer commands until ``close``. Every reply is
+    ``(ok, value, seconds the env took)``; a failure sends its traceback instead of dying silently."""
+    env = make_env()
+    while True:
+        command, args = conn.recv()
+        if command == "close":
+            env.close()
+            conn.close()
+            return
+        tic = time.perf_counter()
+        try:
+            if command == "reset":
+                value = env.reset(seed=args[0])
+            elif command == "step":
+                value = env.step(args[0])
+            elif command == "elapsed_steps":
+                value = env._elapsed_steps
+            elif command == "set_elapsed_steps":
+                value, env._elapsed_steps = None, args[0]
+            else:
+                value = getattr(env.unwrapped, command)(*args)
+        except Exception:
+            conn.send((False, traceback.format_exc(), 0.0))
+            continue
+        conn.send((True, value, time.perf_counter() - tic))
+
+
+class EnvProcess:
+    """The env in a child process (started with ``spawn``: MuJoCo's EGL context does not survive a fork).
+    ``make_env`` must pickle (e.g. a ``functools.partial`` of a module-level function)."""
+
+    def __init__(self, make_env: Callable[[], Any]):
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(target=_serve, args=(child, make_env), daemon=True, name="o2o-env")
+        self._process.start()
+        child.close()
+        self.env_seconds = 0.0
+        self._pending = False
+
+    def _send(self, command: str, args: tuple) -> None:
+        try:
+            self._conn.send((command, args))
+        except BrokenPipeError:
+            raise self._exited(command) from None
+
+    def _exited(self, command: str) -> RuntimeError:
+        self._process.join(timeout=5)
+        return RuntimeError(
+            f"the env process exited before {command!r} (exit code {self._process.exitcode}; its traceback is "
+            "above). A spawned process re-imports the main script: run training from a file or a console "
+            "script (not stdin), or pass --env_process=false"
+        )
+
+    def _request(self, command: str, *args) -> Any:
+        self._send(command, args)
+        return self._reply(command)
+
+    def _reply(self, command: str) -> Any:
+        try:
+            ok, value, seconds = self._conn.recv()
+        except EOFError:
+            raise self._exited(command) from None
+        if not ok:
+            raise RuntimeError(f"the env process failed in {command!r}:\n{value}")
+        if command in ("reset", "step"):
+            self.env_seconds += seconds
+        return value
+
+    def reset(self, seed: int):
+        return self._request("reset", seed)
+
+    def step_async(self, action) -> None:
+        if self._pending:
+            raise RuntimeError("step_async called twice without step_wait")
+        self._send("step", (action,))
+        self._pending = True
+
+    def step_wait(self):
+        self._pending = False
+        return self._reply("step")
+
+    def call(self, method: str, *args) -> Any:
+        return self._request(method, *args)
+
+    @property
+    def elapsed_steps(self) -> int:
+        return self._request("elapsed_steps")
+
+    @elapsed_steps.setter
+    def elapsed_steps(self, value: int) -> None:
+        self._request("set_elapsed_steps", value)
+
+    def close(self) -> None:
+        if self._process.is_alive():
+            try:
+                if self._pending:
+                    self.step_wait()
+                self._conn.send(("close", ()))
+                self._process.join(timeout=10)
+            except (BrokenPipeError, EOFError, RuntimeError):
+                pass
+        if self._process.is_alive():
+            self._process.terminate()
+        self._conn.close()
