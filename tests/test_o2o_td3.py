@@ -924,3 +924,32 @@ def test_a_failing_env_process_says_what_failed():
         assert env.step_wait()[0]["agent_pos"].shape == (10,)
     finally:
         env.close()
+
+
+def test_evaluation_episodes_in_the_env_process_equal_those_in_this_one():
+    import functools
+
+    from lerobot_o2o.rl.collector import EnvProcess
+    from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
+
+    make = functools.partial(make_policy_env, "push", state_config(O2OTD3Config))
+
+    seen: list[np.ndarray] = []
+
+    def act(obs):  # closed loop, toward the block and through it; records what the policy is shown
+        seen.append(np.concatenate([obs["agent_pos"], obs["environment_state"]], axis=1))
+        toward = obs["environment_state"][:, :3] - obs["agent_pos"][:, :3]
+        return np.concatenate([np.clip(20 * toward, -1, 1), np.zeros((len(toward), 1))], axis=1)
+
+    local = evaluate([make(), make(), make()], act, episodes=5, seed=3)
+    local_seen, seen[:] = list(seen), []
+    process = EnvProcess(make, num_eval_envs=2)
+    try:
+        split = evaluate([make(), *process.eval_envs()], act, episodes=5, seed=3)
+    finally:
+        process.close()
+    assert split.per_episode == local.per_episode and split.stages == local.stages
+    assert set(split.stages) == {"touched", "moved_to_goal", "at_goal"} and split.stages["touched"] > 0
+    assert len(seen) == len(local_seen) == 100  # two waves (3 + 2 episodes) of 50 steps
+    for a, b in zip(seen, local_seen, strict=True):  # the same observations, step by step, episode by episode
+        np.testing.assert_array_equal(a, b)

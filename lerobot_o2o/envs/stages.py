@@ -15,6 +15,7 @@ Contacts are read from MuJoCo's contact list (``data.contact``), positions from 
 
 from __future__ import annotations
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 
@@ -77,3 +78,22 @@ class StageTracker:
         pairs = self.env.sim.data.contact.geom  # (ncon, 2): the active contacts' geom pairs
         with_block = pairs[(pairs == self._block).any(axis=1)]
         return set(with_block[with_block != self._block].tolist())
+
+
+class StageInfo(gym.Wrapper):
+    """Adds ``info["stages"]``, the stages the episode reached so far (a :class:`StageTracker`), to every
+    ``reset`` and ``step``: evaluation reads them from an env wherever it runs (this process or another)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.tracker = StageTracker(env)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.tracker.reset(info["is_success"])
+        return obs, {**info, "stages": self.tracker.result()}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.tracker.step(info["is_success"])
+        return obs, reward, terminated, truncated, {**info, "stages": self.tracker.result()}

@@ -22,6 +22,8 @@ from typing import Any
 class LocalEnv:
     """The env in this process; ``step_async`` steps at once and ``step_wait`` hands the result back."""
 
+    remote = False
+
     def __init__(self, env):
         self.env = env
         self.env_seconds = 0.0
@@ -55,20 +57,29 @@ class LocalEnv:
     def elapsed_steps(self, value: int) -> None:
         self.env._elapsed_steps = value
 
+    def render(self):
+        return self.env.render()
+
     def close(self) -> None:
         self.env.close()
 
 
-def _serve(conn, make_env: Callable[[], Any]) -> None:
-    """The env process: build the env, then answer commands until ``close``. Every reply is
-    ``(ok, value, seconds the env took)``; a failure sends its traceback instead of dying silently."""
-    env = make_env()
+def _serve(conn, make_env: Callable[[], Any], num_eval_envs: int) -> None:
+    """The env process: build the training env (index 0) and ``num_eval_envs`` evaluation envs (1, 2, ...;
+    they report their episode's stages, ``envs/stages.py``), then answer ``(command, index, args)`` until
+    ``close``, in order. Every reply is ``(ok, value, seconds the env took)``; a failure sends its traceback
+    instead of dying silently."""
+    from lerobot_o2o.envs.stages import StageInfo
+
+    envs = [make_env(), *(StageInfo(make_env()) for _ in range(num_eval_envs))]
     while True:
-        command, args = conn.recv()
+        command, index, args = conn.recv()
         if command == "close":
-            env.close()
+            for env in envs:
+                env.close()
             conn.close()
             return
+        env = envs[index]
         tic = time.perf_counter()
         try:
             if command == "reset":
@@ -88,21 +99,28 @@ def _serve(conn, make_env: Callable[[], Any]) -> None:
 
 
 class EnvProcess:
-    """The env in a child process (started with ``spawn``: MuJoCo's EGL context does not survive a fork).
+    """The training env in a child process (started with ``spawn``: MuJoCo's EGL context does not survive a
+    fork), with ``num_eval_envs`` evaluation envs beside it (:meth:`eval_envs`): idle while the trainer
+    evaluates, the process renders those episodes while the trainer's own envs render the rest.
     ``make_env`` must pickle (e.g. a ``functools.partial`` of a module-level function)."""
 
-    def __init__(self, make_env: Callable[[], Any]):
+    remote = True
+
+    def __init__(self, make_env: Callable[[], Any], num_eval_envs: int = 0):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(child, make_env), daemon=True, name="o2o-env")
+        self._process = ctx.Process(
+            target=_serve, args=(child, make_env, num_eval_envs), daemon=True, name="o2o-env"
+        )
         self._process.start()
         child.close()
-        self.env_seconds = 0.0
+        self.num_eval_envs = num_eval_envs
+        self.env_seconds = 0.0  # the training env's (index 0)
         self._pending = False
 
-    def _send(self, command: str, args: tuple) -> None:
+    def _send(self, command: str, index: int, args: tuple) -> None:
         try:
-            self._conn.send((command, args))
+            self._conn.send((command, index, args))
         except BrokenPipeError:
             raise self._exited(command) from None
 
@@ -114,20 +132,20 @@ class EnvProcess:
             "script (not stdin), or pass --env_process=false"
         )
 
-    def _request(self, command: str, *args) -> Any:
-        self._send(command, args)
-        return self._reply(command)
-
-    def _reply(self, command: str) -> Any:
+    def _reply(self, command: str, index: int = 0) -> Any:
         try:
             ok, value, seconds = self._conn.recv()
         except EOFError:
             raise self._exited(command) from None
         if not ok:
             raise RuntimeError(f"the env process failed in {command!r}:\n{value}")
-        if command in ("reset", "step"):
+        if index == 0 and command in ("reset", "step"):
             self.env_seconds += seconds
         return value
+
+    def _request(self, command: str, *args, index: int = 0) -> Any:
+        self._send(command, index, args)
+        return self._reply(command, index)
 
     def reset(self, seed: int):
         return self._request("reset", seed)
@@ -135,7 +153,7 @@ class EnvProcess:
     def step_async(self, action) -> None:
         if self._pending:
             raise RuntimeError("step_async called twice without step_wait")
-        self._send("step", (action,))
+        self._send("step", 0, (action,))
         self._pending = True
 
     def step_wait(self):
@@ -153,15 +171,40 @@ class EnvProcess:
     def elapsed_steps(self, value: int) -> None:
         self._request("set_elapsed_steps", value)
 
+    def eval_envs(self) -> list[RemoteEvalEnv]:
+        return [RemoteEvalEnv(self, i) for i in range(1, self.num_eval_envs + 1)]
+
     def close(self) -> None:
         if self._process.is_alive():
             try:
                 if self._pending:
                     self.step_wait()
-                self._conn.send(("close", ()))
+                self._send("close", 0, ())
                 self._process.join(timeout=10)
             except (BrokenPipeError, EOFError, RuntimeError):
                 pass
         if self._process.is_alive():
             self._process.terminate()
         self._conn.close()
+
+
+class RemoteEvalEnv:
+    """An evaluation env of an :class:`EnvProcess` (its ``info`` carries ``stages``), for ``evaluate``:
+    replies come back in the order of the requests, so a wave's steps are all sent, then all collected."""
+
+    remote = True
+
+    def __init__(self, process: EnvProcess, index: int):
+        self.process, self.index = process, index
+
+    def reset(self, seed: int):
+        return self.process._request("reset", seed, index=self.index)
+
+    def step_async(self, action) -> None:
+        self.process._send("step", self.index, (action,))
+
+    def step_wait(self):
+        return self.process._reply("step", self.index)
+
+    def close(self) -> None:  # (the process closes its envs)
+        pass

@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from lerobot_o2o.envs.fetch import MAX_EPISODE_STEPS
-from lerobot_o2o.envs.stages import StageTracker
+from lerobot_o2o.envs.stages import StageInfo
+from lerobot_o2o.rl.collector import LocalEnv
 
 
 def make_policy_env(
@@ -72,39 +73,42 @@ def evaluate(envs, act, episodes: int, seed: int, frames: list | None = None) ->
 
     ``envs`` is one env or a list of them: episodes run side by side in waves of ``len(envs)``, and
     ``act(obs) -> actions`` gets the wave's observations stacked (leading dimension: one per running
-    episode) and returns one action per row, so the policy runs once per step for the whole wave.
-    ``frames``, if given, collects the global view of the first episode (for an eval video).
+    episode) and returns one action per row, so the policy runs once per step for the whole wave. An env
+    may also be another process's (``rl/collector.py``'s ``RemoteEvalEnv``): its steps are sent first and
+    run there while this process steps its own. ``frames``, if given, collects the global view of the first
+    episode (for an eval video; ``envs[0]`` must then be in this process).
     """
     envs = list(envs) if isinstance(envs, list | tuple) else [envs]
-    trackers = [StageTracker(env) for env in envs]
+    handles = [env if getattr(env, "remote", False) else LocalEnv(StageInfo(env)) for env in envs]
     runs: list[dict[str, Any]] = []
-    for first in range(0, episodes, len(envs)):
-        wave = list(range(min(len(envs), episodes - first)))
+    for first in range(0, episodes, len(handles)):
+        wave = list(range(min(len(handles), episodes - first)))
         obs, returns, infos = [], [0.0] * len(wave), [{} for _ in wave]
         for j in wave:
-            o, infos[j] = envs[j].reset(seed=seed + first + j)
-            trackers[j].reset(infos[j]["is_success"])
+            o, infos[j] = handles[j].reset(seed=seed + first + j)
             obs.append(o)
         running = wave
         for _ in range(MAX_EPISODE_STEPS):
-            actions = act(stack_observations([obs[j] for j in running]))
+            actions = dict(zip(running, act(stack_observations([obs[j] for j in running])), strict=True))
+            order = sorted(running, key=lambda j: not handles[j].remote)  # the other process's first
+            for j in order:
+                handles[j].step_async(actions[j])
             still = []
-            for j, action in zip(running, actions, strict=True):
-                obs[j], reward, terminated, truncated, infos[j] = envs[j].step(action)
-                trackers[j].step(infos[j]["is_success"])
+            for j in order:
+                obs[j], reward, terminated, truncated, infos[j] = handles[j].step_wait()
                 returns[j] += reward
                 if frames is not None and first + j == 0:
-                    frames.append(envs[j].render())
+                    frames.append(handles[j].render())
                 if not (terminated or truncated):
                     still.append(j)
-            running = still
+            running = sorted(still)
             if not running:
                 break
         for j in wave:
             runs.append(
-                {"success": bool(infos[j]["is_success"]), "return": float(returns[j]), **trackers[j].result()}
+                {"success": bool(infos[j]["is_success"]), "return": float(returns[j]), **infos[j]["stages"]}
             )
-    stages = trackers[0].stages
+    stages = [k for k in runs[0] if k not in ("success", "return")]
     return EvalResult(
         success=float(np.mean([r["success"] for r in runs])),
         success_any=float(np.mean([r["at_goal"] for r in runs])),

@@ -262,8 +262,11 @@ class Trainer:
             frame_dtype,
         )
         self.collector = self._make_collector()
-        # one env per evaluation episode: they run side by side, the policy acting on all at once
-        self.eval_envs = [self._make_env() for _ in range(cfg.eval.episodes)]
+        # one env per evaluation episode: they run side by side, the policy acting on all at once; with an
+        # env process, half of them live there (idle during evaluations, it renders those episodes)
+        self.remote_eval_envs = self.collector.eval_envs() if isinstance(self.collector, EnvProcess) else []
+        local = cfg.eval.episodes - len(self.remote_eval_envs)
+        self.eval_envs = [self._make_env() for _ in range(local)]
         self.hindsight = self._hindsight()
         self.env_steps = 0  # online env steps so far
         self.eval_rows: list[dict[str, Any]] = []
@@ -299,7 +302,9 @@ class Trainer:
         in_process = self.cfg.env_process
         if in_process is None:
             in_process = self.cfg.policy.uses_pixels
-        return EnvProcess(self._env_factory()) if in_process else LocalEnv(self._make_env())
+        if not in_process:
+            return LocalEnv(self._make_env())
+        return EnvProcess(self._env_factory(), num_eval_envs=self.cfg.eval.episodes // 2)
 
     def _hindsight(self) -> Hindsight | None:
         """HER's relabelling spec from the policy's config (``her_ratio``), rewards from the env's own
@@ -471,7 +476,8 @@ class Trainer:
         def act(obs):
             return self.featurizer.act(self.featurizer.lerobot_batch(obs))
 
-        result = evaluate(self.eval_envs, act, cfg.eval.episodes, cfg.eval.seed, frames)
+        envs = [*self.eval_envs, *self.remote_eval_envs]  # (the first, for the video, in this process)
+        result = evaluate(envs, act, cfg.eval.episodes, cfg.eval.seed, frames)
         t = self.schedule_t
         row = {
             "env_step": self.env_steps,
