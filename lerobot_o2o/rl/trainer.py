@@ -668,9 +668,16 @@ def train(cfg: TrainConfig) -> Path:
     }
     write_json(out / "summary.json", summary)
     trainer.close()
+    speed = ""
+    if "collection_share" in summary:  # (a resumed run that had no online steps left has no rates)
+        speed = (
+            f"  online: {summary['online_env_steps_per_s']:.1f} env steps/s end to end, "
+            f"{summary['updates_per_s']:.1f} updates/s; render+physics alone: "
+            f"{summary['env_ceiling_steps_per_s']:.0f} env steps/s ({summary['collection_share']:.0%} reached)\n"
+        )
     print(
         f"done: success {summary['final_success']:.0%} after {cfg.online_steps} online steps "
-        f"(end of offline phase: {summary['offline_end_success']:.0%})\n"
+        f"(end of offline phase: {summary['offline_end_success']:.0%})\n{speed}"
         f"  eval log: {out / 'eval.csv'}\n  learning curve: {curve}\n  policy (LeRobot format): {final}"
     )
     return out
