@@ -45,7 +45,9 @@ def test_cropped_maps_of_the_whole_image_equal_encoding_the_image_crop(readout, 
             torch.testing.assert_close(from_maps, encoder.encoder(crop), rtol=0, atol=1e-6)
 
 
-def pixel_policy(tmp_path: Path, cls=O2OTD3Policy, config_class=O2OTD3Config, **kwargs):
+def pixel_policy(
+    tmp_path: Path, cls=O2OTD3Policy, config_class=O2OTD3Config, finetune_encoder=True, **kwargs
+):
     curl = CurlConfig(readout="spatial_softmax", **TINY)
     torch.manual_seed(0)
     save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
@@ -57,7 +59,7 @@ def pixel_policy(tmp_path: Path, cls=O2OTD3Policy, config_class=O2OTD3Config, **
         input_features=inputs,
         output_features=ACTION_OUTPUT,
         encoder_path=str(tmp_path / "encoder"),
-        finetune_encoder=True,
+        finetune_encoder=finetune_encoder,
         **kwargs,
     )
     return cls(config)
@@ -281,19 +283,8 @@ def test_the_crops_of_a_stored_frame_are_independent_crops_encoded_in_one_call(t
     # frozen features (no fine-tuning): the buffer keeps K crops' features per frame, drawn in one batch
     from lerobot_o2o.rl.observations import Featurizer
 
-    curl = CurlConfig(readout="spatial_softmax", **TINY)
-    torch.manual_seed(0)
-    save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
-    inputs = {f"observation.images.{c}": PolicyFeature(FeatureType.VISUAL, (3, 40, 40)) for c in CAMERAS}
-    inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (10,))
-    config = O2OTD3Config(
-        device="cpu",
-        push_to_hub=False,
-        input_features=inputs,
-        output_features=ACTION_OUTPUT,
-        encoder_path=str(tmp_path / "encoder"),
-    )
-    policy = O2OTD3Policy(config)
+    policy = pixel_policy(tmp_path, finetune_encoder=False)
+    config = policy.config
     featurizer = Featurizer(policy, preprocessor=None, num_crops=3, seed=0)
     frame = {k: torch.randint(0, 256, (1, 3, 40, 40), dtype=torch.uint8) for k in config.camera_keys}
     batch = {k: v.expand(2, -1, -1, -1) for k, v in frame.items()} | {"observation.state": torch.zeros(2, 10)}

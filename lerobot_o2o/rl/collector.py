@@ -104,8 +104,6 @@ class EnvProcess:
     evaluates, the process renders those episodes while the trainer's own envs render the rest.
     ``make_env`` must pickle (e.g. a ``functools.partial`` of a module-level function)."""
 
-    remote = True
-
     def __init__(self, make_env: Callable[[], Any], num_eval_envs: int = 0):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
