@@ -19,6 +19,8 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   method_actor_recorded_bc  the same with policy.offline_alpha 0: the actor clones offline, the critics learn
   method_bc_actor  the method with policy.separate_bc_actor (IBRL: a pure-BC actor beside the TD3+BC one)
   method_bc_actor_pessimistic  the same, the two actions compared by the min over the critics
+  method_bc_actor_margin<k>    the same, the RL action only where mean - k std (over the critics) of its
+                               advantage over the BC action is positive
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
 ``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
@@ -49,6 +51,9 @@ VARIANTS = {
     # IBRL's pair: a second actor trained by pure BC beside the TD3+BC one, acting with the better of them
     "method_bc_actor": {"separate_bc_actor": True},
     "method_bc_actor_pessimistic": {"separate_bc_actor": True, "best_of_actors_pessimistic": True},
+    # ... the RL action only where the critics' lower bound on its advantage is positive
+    "method_bc_actor_margin1": {"separate_bc_actor": True, "best_of_actors_margin": 1.0},
+    "method_bc_actor_margin2": {"separate_bc_actor": True, "best_of_actors_margin": 2.0},
 }
 # pure BC clones the demos' own goals: hindsight goals would relabel what it imitates
 PURE_BC = {"her_ratio": 0.0, "best_of_actors": False}
@@ -63,6 +68,7 @@ def run_cell(
     encoder: str | None,
     episodes: int,
     method: str | None = None,
+    torch_threads: int = 0,
 ) -> dict:
     import draccus
 
@@ -88,6 +94,7 @@ def run_cell(
         str(out / "run"),
     )
     cfg.policy.offline_steps = offline_steps
+    cfg.torch_threads = torch_threads
     overrides = VARIANTS[variant] | (PURE_BC if method is not None and variant == "bc" else {})
     for k, v in overrides.items():
         setattr(cfg.policy, k, v)
@@ -117,6 +124,9 @@ def main() -> None:
         help="a method (configs/methods/ or configs/experiments/) as the base config",
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="evaluation episodes per cell")
+    parser.add_argument(
+        "--torch-threads", type=int, default=0, help="0: the trainer's choice; 1 beside another run"
+    )
     args = parser.parse_args()
     path = Path(f"benchmarks/results/offline_phase_{args.task}_{args.obs}.json")
     # pixel cells are keyed by their encoder too: the same variant on two encoders is two cells
@@ -140,6 +150,7 @@ def main() -> None:
                 args.encoder,
                 args.eval_episodes,
                 args.method,
+                args.torch_threads,
             )
             write_json(path, results)
             print(key, results[key], flush=True)

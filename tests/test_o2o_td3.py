@@ -848,6 +848,29 @@ def test_best_of_actors_acts_and_bootstraps_with_the_action_the_critic_values_mo
     assert explored.shape == (16, 4) and np.abs(explored).max() <= 1.0
 
 
+def test_the_margin_acts_with_the_rl_action_only_where_the_critics_lower_bound_on_its_advantage_is_positive():
+    policy = state_policy(
+        best_of_actors=True, separate_bc_actor=True, best_of_actors_margin=1.0, num_critics=4
+    )
+    b = feature_batch(n=64)
+    with torch.no_grad():
+        for p in policy.actor.parameters():
+            p.add_(0.3 * torch.randn_like(p))  # the two actors differ
+        rl, bc = policy.actor(b["obs"]), policy.actor_offline(b["obs"])
+        advantage = policy.critic(b["obs"], rl) - policy.critic(b["obs"], bc)  # (4, 64)
+    chosen = policy.act(b["obs"])
+    mean, std = advantage.mean(0), advantage.std(0)
+    torch.testing.assert_close(chosen, torch.where((mean > std).unsqueeze(-1), rl, bc))
+    # where the point estimate prefers the RL action but the critics disagree, the BC action acts
+    doubtful = (mean > 0) & (mean <= std)
+    assert doubtful.any() and torch.equal(chosen[doubtful], bc[doubtful])
+    assert (mean > std).any()  # and the RL action still acts where they agree
+    with pytest.raises(ValueError, match="best_of_actors_margin"):
+        state_policy(best_of_actors_margin=1.0)
+    with pytest.raises(ValueError, match="best_of_actors_margin"):
+        state_policy(best_of_actors=True, best_of_actors_margin=-1.0)
+
+
 def test_bc_weight_floor_keeps_the_bc_term_online_and_leaves_exploration_to_the_schedule():
     policy = state_policy(bc_weight_floor=0.5, offline_steps=10, transition_steps=10)
     assert [policy.bc_weight(t) for t in (5, 15, 30)] == [1.0, 0.5, 0.5]

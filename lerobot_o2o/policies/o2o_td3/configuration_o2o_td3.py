@@ -85,6 +85,12 @@ class O2OTD3Config(FeaturePolicyConfig):
     # Experimental: best_of_actors compares the two actions by the min over the critics instead of what the
     # actor maximises (Q1 of TD3's twins): the RL actor climbs Q1's errors, the other critic checks them.
     best_of_actors_pessimistic: bool = False
+    # Experimental: when acting, take the RL action only where the critics' lower confidence bound on its
+    # advantage over the BC action is positive: mean - margin * std over the critics of Q(s, a_RL) - Q(s,
+    # a_BC). With 10 demos the offline critics disagree most where the RL action leaves the demos, so the
+    # BC action keeps acting there (IBRL itself compares point estimates). TD targets keep the max. 0: the
+    # point estimate (what the actor maximises).
+    best_of_actors_margin: float = 0.0
 
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
     # TD3+BC: lambda = alpha / mean|Q|. Deviation: 1.5, not TD3+BC's 2.5. On Reach (state, with the anchor and
@@ -170,6 +176,12 @@ class O2OTD3Config(FeaturePolicyConfig):
             raise ValueError(f"her_ratio={self.her_ratio}: use a fraction in [0, 1]")
         if self.separate_bc_actor and not self.best_of_actors:
             raise ValueError("separate_bc_actor trains best_of_actors' second actor: set best_of_actors=true")
+        if self.best_of_actors_margin < 0:
+            raise ValueError(
+                f"best_of_actors_margin={self.best_of_actors_margin}: use 0 or more critic spreads"
+            )
+        if self.best_of_actors_margin and not self.best_of_actors:
+            raise ValueError("best_of_actors_margin sets best_of_actors' choice: set best_of_actors=true")
         if self.her_ratio and self.n_step > 1:
             raise ValueError("her_ratio with n_step > 1 is not supported: relabel 1-step transitions")
         O2OSchedule(self.offline_steps, self.transition_steps)  # validates the step counts

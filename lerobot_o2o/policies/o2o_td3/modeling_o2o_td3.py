@@ -118,6 +118,10 @@ class O2OTD3Policy(FeaturePolicy):
         if offline is None:
             offline = self.actor_offline(self.actor_input(features))
         q = self.critic(features.expand(2, *features.shape), torch.stack([action, offline]))
+        if self.config.best_of_actors_margin:  # the RL action where its advantage's lower bound is > 0
+            advantage = q[:, 0] - q[:, 1]  # (num_critics, B)
+            lower = advantage.mean(0) - self.config.best_of_actors_margin * advantage.std(0)
+            return torch.where((lower > 0).unsqueeze(-1), action, offline)
         # pessimistic: the RL actor maximises the critics' estimate, so it lands where they overestimate
         q = q.min(0).values if self.config.best_of_actors_pessimistic else self.actor_value(q)
         return torch.where((q[1] > q[0]).unsqueeze(-1), offline, action)
