@@ -278,13 +278,20 @@ def test_resume_with_a_changed_config_is_refused(tmp_path):
     assert json.loads((tmp_path / "run" / "train_config.json").read_text())["batch_size"] == 32  # kept
 
 
-def test_torch_threads_auto_uses_every_core_from_state_and_one_beside_the_renderer(smoke_run, tmp_path):
+def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_renderer(
+    smoke_run, tmp_path, monkeypatch
+):
     import os
 
     from lerobot_o2o.rl.trainer import _torch_threads
 
     summary = json.loads((smoke_run / "summary.json").read_text())
-    assert summary["torch_threads"] == len(os.sched_getaffinity(0))  # the smoke run: state, torch_threads 0
+    assert 1 <= summary["torch_threads"] <= len(os.sched_getaffinity(0))  # the smoke run: torch_threads 0
+    state = small_config(tmp_path / "state")
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    for load, threads in ((0.2, 2), (0.9, 1), (1.6, 1), (5.0, 1)):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+        assert _torch_threads(state) == threads, load
     pixels = small_config(tmp_path / "run")
     pixels.policy.encoder_path = "outputs/encoders/reach_expert"
     assert _torch_threads(pixels) == 1

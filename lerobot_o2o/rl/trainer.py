@@ -112,10 +112,11 @@ class TrainConfig:
     # A run directory or its checkpoint/ folder; copy it first if that run is still writing checkpoints.
     branch_from: str | None = None
     log_every: int = 500  # updates between training-metric log lines
-    # torch intra-op threads; 0 = auto: one per core from true state (alone on 2 cores a short PickAndPlace
-    # run took 68 s on 2 threads, 88 s on 1), 1 from pixels, where the renderer shares the cores (beside one
-    # other CPU-bound process an update took 19.0 ms on 2 threads vs 8.4 ms on 1; experiments/torch_threads.py).
-    # Pass 1 when runs share the cores.
+    # torch intra-op threads; 0 = auto: from true state one per core that the last minute's load left idle
+    # (alone on 2 cores a short PickAndPlace run took 68 s on 2 threads, 88 s on 1; beside a CURL pretrain
+    # and a pixel run, 2 threads made 1.3-1.8 offline updates/s against 36 on 1), 1 from pixels, where the
+    # renderer shares the cores (beside one other CPU-bound process an update took 19.0 ms on 2 threads vs
+    # 8.4 ms on 1; experiments/torch_threads.py). Pass 1 when runs start together on shared cores.
     torch_threads: int = 0
     # Step the online env in its own process, overlapped with the updates (rl/collector.py). None = auto:
     # on from pixels, where render+physics (~10 ms a step) costs about an update; off from true state (~1 ms).
@@ -150,10 +151,15 @@ class TrainConfig:
 
 
 def _torch_threads(cfg: TrainConfig) -> int:
-    """``cfg.torch_threads``, or for 0 (auto) one per usable core from true state and 1 from pixels."""
+    """``cfg.torch_threads``, or for 0 (auto) 1 from pixels and, from true state, one per usable core
+    that other processes left idle over the last minute: a thread more than the idle cores costs far more
+    (spinning threads wait on each other) than one thread less does."""
     if cfg.torch_threads:
         return cfg.torch_threads
-    return 1 if cfg.policy.encoder_path else len(os.sched_getaffinity(0))
+    if cfg.policy.encoder_path:
+        return 1
+    cores = len(os.sched_getaffinity(0))
+    return max(1, min(cores, round(cores - os.getloadavg()[0])))
 
 
 def _seed_everything(seed: int) -> None:
