@@ -88,8 +88,10 @@ class O2OTD3Config(FeaturePolicyConfig):
     # Experimental: when acting, take the RL action only where the critics' lower confidence bound on its
     # advantage over the BC action is positive: mean - margin * std over the critics of Q(s, a_RL) - Q(s,
     # a_BC). With 10 demos the offline critics disagree most where the RL action leaves the demos, so the
-    # BC action keeps acting there (IBRL itself compares point estimates). TD targets keep the max. 0: the
-    # point estimate (what the actor maximises).
+    # BC action keeps acting there (IBRL itself compares point estimates). TD targets keep the max. With
+    # separate_bc_actor and 1 (3 seeds): end of offline Push 11/14/13% on 300 episodes (pure BC 11/11/14),
+    # PickAndPlace 48/54/50% on 100 (pure BC 53/48/48); online no hand-over evaluation more than 10 points
+    # below it (docs/experiments.md). 0: the point estimate (what the actor maximises).
     best_of_actors_margin: float = 0.0
 
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
