@@ -19,8 +19,8 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   method_actor_recorded_bc  the same with policy.offline_alpha 0: the actor clones offline, the critics learn
   method_bc_actor  the method with policy.separate_bc_actor (IBRL: a pure-BC actor beside the TD3+BC one)
   method_bc_actor_pessimistic  the same, the two actions compared by the min over the critics
-  method_bc_actor_margin<k>    the same, the RL action only where mean - k std (over the critics) of its
-                               advantage over the BC action is positive
+  method_bc_actor_margin1  the same, the RL action only where mean - 1 std (over the critics) of its
+                           advantage over the BC action is positive
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
 ``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
@@ -53,7 +53,6 @@ VARIANTS = {
     "method_bc_actor_pessimistic": {"separate_bc_actor": True, "best_of_actors_pessimistic": True},
     # ... the RL action only where the critics' lower bound on its advantage is positive
     "method_bc_actor_margin1": {"separate_bc_actor": True, "best_of_actors_margin": 1.0},
-    "method_bc_actor_margin2": {"separate_bc_actor": True, "best_of_actors_margin": 2.0},
 }
 # pure BC clones the demos' own goals: hindsight goals would relabel what it imitates
 PURE_BC = {"her_ratio": 0.0, "best_of_actors": False}
