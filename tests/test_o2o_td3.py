@@ -283,15 +283,26 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
 ):
     import os
 
+    from lerobot_o2o.rl import trainer
     from lerobot_o2o.rl.trainer import _torch_threads
 
     summary = json.loads((smoke_run / "summary.json").read_text())
     assert 1 <= summary["torch_threads"] <= len(os.sched_getaffinity(0))  # the smoke run: torch_threads 0
+    assert 0.0 < trainer._own_load() <= len(os.sched_getaffinity(0)) + 0.5  # this test session has been busy
     state = small_config(tmp_path / "state")
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
-    for load, threads in ((0.2, 2), (0.9, 1), (1.6, 1), (5.0, 1)):
+    # (load average, this process's own load) -> threads on 2 cores: only the other processes' load counts
+    for load, own, threads in (
+        (0.2, 0.0, 2),
+        (0.9, 0.0, 1),
+        (1.6, 0.0, 1),
+        (5.0, 0.0, 1),
+        (1.0, 1.0, 2),
+        (2.0, 1.0, 1),
+    ):
         monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
-        assert _torch_threads(state) == threads, load
+        monkeypatch.setattr(trainer, "_own_load", lambda own=own: own)
+        assert _torch_threads(state) == threads, (load, own)
     pixels = small_config(tmp_path / "run")
     pixels.policy.encoder_path = "outputs/encoders/reach_expert"
     assert _torch_threads(pixels) == 1

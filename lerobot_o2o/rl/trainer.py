@@ -159,7 +159,22 @@ def _torch_threads(cfg: TrainConfig) -> int:
     if cfg.policy.encoder_path:
         return 1
     cores = len(os.sched_getaffinity(0))
-    return max(1, min(cores, round(cores - os.getloadavg()[0])))
+    others = max(
+        0.0, os.getloadavg()[0] - _own_load()
+    )  # a test session's or notebook's own load is not another job
+    return max(1, min(cores, round(cores - others)))
+
+
+def _own_load() -> float:
+    """This process's share of the 1-minute load average: its busy cores on average since it started,
+    weighted by how much of the average's exponential window (60 s) its lifetime fills."""
+    try:
+        start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 0.0
+    age = max(uptime - start_ticks / os.sysconf("SC_CLK_TCK"), 1.0)
+    return time.process_time() / age * (1.0 - math.exp(-age / 60.0))
 
 
 def _seed_everything(seed: int) -> None:
