@@ -161,7 +161,7 @@ def _torch_threads(cfg: TrainConfig) -> int:
     cores = len(os.sched_getaffinity(0))
     others = max(
         0.0, os.getloadavg()[0] - _own_load()
-    )  # a test session's or notebook's own load is not another job
+    )  # a test run's or notebook's own load is not another job
     return max(1, min(cores, round(cores - others)))
 
 
