@@ -288,7 +288,7 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
 
     summary = json.loads((smoke_run / "summary.json").read_text())
     assert 1 <= summary["torch_threads"] <= len(os.sched_getaffinity(0))  # the smoke run: torch_threads 0
-    assert 0.0 < trainer._own_load() <= len(os.sched_getaffinity(0)) + 0.5  # this test session has been busy
+    assert 0.0 < trainer._own_load() <= len(os.sched_getaffinity(0)) + 0.5  # this test run has been busy
     state = small_config(tmp_path / "state")
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     # (load average, this process's own load) -> threads on 2 cores: only the other processes' load counts

@@ -159,9 +159,8 @@ def _torch_threads(cfg: TrainConfig) -> int:
     if cfg.policy.encoder_path:
         return 1
     cores = len(os.sched_getaffinity(0))
-    others = max(
-        0.0, os.getloadavg()[0] - _own_load()
-    )  # a test run's or notebook's own load is not another job
+    # a test run's or a notebook's own load is not another job's
+    others = max(0.0, os.getloadavg()[0] - _own_load())
     return max(1, min(cores, round(cores - others)))
 
 

@@ -109,8 +109,9 @@ class O2OTD3Policy(FeaturePolicy):
 
     def better_of(self, features: Tensor, action: Tensor, offline: Tensor | None = None) -> Tensor:
         """IBRL's choice: per sample, ``action`` or the end-of-offline actor's (``offline``, or its
-        deterministic action), whichever the critics value more. The critics need their full inputs, so
-        acting with a privileged critic is refused."""
+        deterministic action), whichever the critics value more; with ``best_of_actors_margin``, ``action``
+        only where the critics' lower bound on its advantage is positive. The critics need their full
+        inputs, so acting with a privileged critic is refused."""
         if features.shape[-1] != self.obs_dim:
             raise ValueError(
                 "best_of_actors needs the critics' inputs when acting: not with privileged_critic"
