@@ -255,6 +255,46 @@ def test_anchor_frozen_encoder_keeps_the_anchors_targets_when_the_encoder_moves(
         torch.testing.assert_close(v, plain.encoder.state_dict()[k])
 
 
+def test_with_ibrl_the_frozen_encoder_is_what_the_bc_actor_reads_when_acting_and_in_td_targets(tmp_path):
+    # best_of_actors + anchor_frozen_encoder: IBRL's second actor is the anchor, so it reads the frozen
+    # end-of-offline encoder wherever it acts, not only in the anchor's loss
+    policy = pixel_policy(
+        tmp_path, anchor_frozen_encoder=True, best_of_actors=True, policy_delay=1, offline_steps=10
+    )
+    g = torch.Generator().manual_seed(1)
+    images = {k: torch.randint(0, 256, (4, 3, 40, 40), generator=g, dtype=torch.uint8)
+              for k in policy.config.camera_keys}  # fmt: skip
+    batch = {**images, "observation.state": torch.randn(4, 10, generator=g)}
+    assert policy.offline_actor_features(batch) is None  # offline: one actor, one encoder
+    policy.explore_batch(batch, t=20, rng=np.random.default_rng(0))  # the first online step freezes both
+    assert policy.anchor_set and policy.offline_actor_reads_frozen_encoder
+    frozen = policy.offline_actor_features(batch)
+    bc_action = policy.actor_offline(policy.actor_input(frozen))
+    with torch.no_grad():
+        policy.encoder.encoder.fc.weight.mul_(0.5)  # online fine-tuning moves the encoder ...
+    torch.testing.assert_close(policy.offline_actor_features(batch), frozen)  # ... not the BC actor's input
+    features = policy.observation_features(batch, actor_only=True)
+    torch.testing.assert_close(
+        policy.select_action(batch), policy.better_of(features, policy.actor(features), bc_action)
+    )
+    # the TD target bootstraps the BC actor on the frozen encoder's next-state features
+    b = replay_batch(policy)
+    seen = []
+    td3_loss = policy.td3_loss
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["offline_next_obs"])
+        return td3_loss(*args, **kwargs)
+
+    policy.td3_loss = spy
+    policy.rl_loss(b, t=20)
+    torch.testing.assert_close(seen[0], policy.frozen_replay_features(b.next_frames, b.next_obs))
+    # without the option the BC actor reads the policy's own (fine-tuned) features everywhere
+    plain = pixel_policy(tmp_path / "plain", best_of_actors=True, policy_delay=1, offline_steps=10)
+    plain.explore_batch(batch, t=20, rng=np.random.default_rng(0))
+    assert plain.offline_actor_features(batch) is None
+
+
 def assert_encoder_learns(policy, learns_at: dict[int, bool]) -> None:
     """One rl_loss backward per schedule time t: the encoder gets gradients exactly where learns_at[t] says,
     the critics at every t."""

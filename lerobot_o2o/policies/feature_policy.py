@@ -496,6 +496,11 @@ class FeaturePolicy(PreTrainedPolicy):
         """The behaviour policy's action online at training time ``t``."""
         raise NotImplementedError
 
+    @torch.no_grad()
+    def explore_batch(self, batch: dict[str, Tensor], t: int, rng: np.random.Generator) -> np.ndarray:
+        """:meth:`explore` on an observation batch (what the trainer calls)."""
+        return self.explore(self.observation_features(batch), t, rng)
+
     def schedule_values(self, t: int) -> dict[str, float | str]:
         """What the eval log records about the training schedule at ``t``."""
         raise NotImplementedError

@@ -76,4 +76,4 @@ class Featurizer:
     def explore(self, batch: dict[str, torch.Tensor], t: int, rng: np.random.Generator) -> np.ndarray:
         """The behaviour policy's actions at schedule time ``t`` (the policy decides how it explores)."""
         self.policy.eval()
-        return self.policy.explore(self.policy.observation_features(batch), t, rng)
+        return self.policy.explore_batch(batch, t, rng)

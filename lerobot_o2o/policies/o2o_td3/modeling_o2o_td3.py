@@ -91,10 +91,35 @@ class O2OTD3Policy(FeaturePolicy):
 
     # -- acting ------------------------------------------------------------------------------------
     @torch.no_grad()
-    def act(self, features: Tensor) -> Tensor:
-        """Deterministic action from features (evaluation, lerobot-eval)."""
+    def act(self, features: Tensor, offline_features: Tensor | None = None) -> Tensor:
+        """Deterministic action from features (evaluation, lerobot-eval); ``offline_features``: what the
+        end-of-offline actor reads instead of ``features`` (:meth:`offline_actor_features`)."""
         action = self.actor(self.actor_input(features))
-        return self.better_of(features, action) if self.uses_best_of_actors else action
+        if not self.uses_best_of_actors:
+            return action
+        offline = None if offline_features is None else self.actor_offline(self.actor_input(offline_features))
+        return self.better_of(features, action, offline)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
+        self.eval()
+        return self.act(self.observation_features(batch, actor_only=True), self.offline_actor_features(batch))
+
+    @property
+    def offline_actor_reads_frozen_encoder(self) -> bool:
+        """With ``anchor_frozen_encoder`` and ``best_of_actors``: IBRL's second actor (the anchor) reads the
+        frozen end-of-offline encoder when acting and in TD targets too, not only in the anchor's loss."""
+        return self.encoder_offline is not None and self.config.best_of_actors and bool(self.anchor_set)
+
+    @torch.no_grad()
+    def offline_actor_features(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """The end-of-offline actor's input on an observation batch through the frozen end-of-offline
+        encoder (centre crop), or None where it reads the policy's own features."""
+        if not self.offline_actor_reads_frozen_encoder:
+            return None
+        images = {k: batch[k] for k in self.config.camera_keys}
+        states = self.states(batch, self.config.actor_state_keys)
+        return torch.cat([self.encoder_offline(images), states], dim=-1)
 
     @property
     def uses_best_of_actors(self) -> bool:
@@ -152,11 +177,13 @@ class O2OTD3Policy(FeaturePolicy):
         return (action + noise).clamp(-1.0, 1.0)
 
     @torch.no_grad()
-    def explore(self, features: Tensor, t: int, rng: np.random.Generator) -> np.ndarray:
+    def explore(
+        self, features: Tensor, t: int, rng: np.random.Generator, offline_features: Tensor | None = None
+    ) -> np.ndarray:
         """The behaviour policy online: pi(s) + exploration_scale(t) * N(0, exploration_noise), clipped (or,
         with probability exploration_scale(t) * random_action_prob, a uniform random action). With
         best_of_actors this proposal competes with the end-of-offline actor's (noised the same way), and
-        the critics pick (IBRL)."""
+        the critics pick (IBRL). ``offline_features``: as in :meth:`act`."""
         if self.config.best_of_actors:
             self.freeze_anchor()  # online from the first step: the offline actor is the end-of-offline one
         scale = self.schedule.exploration_scale(t)  # <- the O2O change, second place: g(t)
@@ -166,12 +193,20 @@ class O2OTD3Policy(FeaturePolicy):
             uniform = rng.random(len(action)) < scale * self.config.random_action_prob
             action[uniform] = rng.uniform(-1.0, 1.0, size=(int(uniform.sum()), action.shape[-1]))
         if self.uses_best_of_actors:
-            offline = self.noised(self.actor_offline(self.actor_input(features)).cpu().numpy(), scale, rng)
+            reads = features if offline_features is None else offline_features
+            offline = self.noised(self.actor_offline(self.actor_input(reads)).cpu().numpy(), scale, rng)
             proposals = torch.as_tensor(
                 np.stack([action, offline]), dtype=features.dtype, device=features.device
             )
             action = self.better_of(features, proposals[0], proposals[1]).cpu().numpy()
         return action.astype(np.float32)
+
+    @torch.no_grad()
+    def explore_batch(self, batch: dict[str, Tensor], t: int, rng: np.random.Generator) -> np.ndarray:
+        if self.config.best_of_actors:
+            self.freeze_anchor()  # first, so that the first online step reads the frozen encoder too
+        features = self.observation_features(batch)
+        return self.explore(features, t, rng, self.offline_actor_features(batch))
 
     def noised(self, action: np.ndarray, scale: float, rng: np.random.Generator) -> np.ndarray:
         """``action + scale * N(0, exploration_noise)``, clipped to the action box."""
@@ -207,8 +242,13 @@ class O2OTD3Policy(FeaturePolicy):
         if self.encoder_offline is None:
             return None
         self.freeze_anchor()
-        features = self.encoder_offline.encode_maps(b.obs_frames, self.config.frozen_conv_layers)
-        return self.actor_offline(self.actor_input(torch.cat([features, self.state_input(b.obs)], dim=-1)))
+        return self.actor_offline(self.actor_input(self.frozen_replay_features(b.obs_frames, b.obs)))
+
+    @torch.no_grad()
+    def frozen_replay_features(self, frames: Tensor, raw_states: Tensor) -> Tensor:
+        """Stored frames and raw states through the frozen end-of-offline encoder (centre crop)."""
+        features = self.encoder_offline.encode_maps(frames, self.config.frozen_conv_layers)
+        return torch.cat([features, self.state_input(raw_states)], dim=-1)
 
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The trainer's update at schedule time ``t`` on a replay batch."""
@@ -233,6 +273,11 @@ class O2OTD3Policy(FeaturePolicy):
             discount=b.discount,
             offline=offline,
             anchor_action=self.anchor_action(b) if self.is_actor_step(update_actor) and not offline else None,
+            offline_next_obs=(
+                self.frozen_replay_features(b.next_frames, b.next_obs)
+                if self.offline_actor_reads_frozen_encoder and not offline
+                else None
+            ),
             anchor_weight=self.anchor_weight(t),
             after_handover=phase == "online",
             actor_obs=self.stored_features(b.recorded_obs) if recorded else None,
@@ -286,6 +331,7 @@ class O2OTD3Policy(FeaturePolicy):
         anchor_weight: float | None = None,
         after_handover: bool = False,
         actor_obs: Tensor | None = None,
+        offline_next_obs: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
 
@@ -299,6 +345,8 @@ class O2OTD3Policy(FeaturePolicy):
         (:meth:`anchor_action`); ``anchor_weight``: its weight (default ``bc_weight``). ``after_handover``:
         the transition is over (the phase "online"), where ``bc_q_filter`` applies. ``actor_obs``: what
         the actor's loss (and the Q filter) reads instead of ``obs`` (``actor_recorded_goals``).
+        ``offline_next_obs``: what the end-of-offline actor reads at the next states in IBRL's TD target
+        instead of ``next_obs`` (``anchor_frozen_encoder``).
         """
         cfg = self.config
         if offline and cfg.offline_objective == "bc":
@@ -310,7 +358,8 @@ class O2OTD3Policy(FeaturePolicy):
             next_action = self.smoothed(self.actor_target(self.actor_input(next_obs)))
             if self.uses_best_of_actors and not offline:
                 # IBRL bootstraps with the better of the two actors' (smoothed) actions
-                offline_action = self.smoothed(self.actor_offline(self.actor_input(next_obs)))
+                reads = next_obs if offline_next_obs is None else offline_next_obs
+                offline_action = self.smoothed(self.actor_offline(self.actor_input(reads)))
                 both = self.critic_target(
                     next_obs.expand(2, *next_obs.shape), torch.stack([next_action, offline_action])
                 )
