@@ -17,7 +17,8 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   bc_her        pure BC on the method's inputs with its hindsight goals: what cloning relabelled demos does
   method_actor_recorded     the method with policy.actor_recorded_goals (hindsight goals for the critics only)
   method_actor_recorded_bc  the same with policy.offline_alpha 0: the actor clones offline, the critics learn
-  method_bc_actor  the method with policy.separate_bc_actor (IBRL: a pure-BC actor beside the TD3+BC one)
+  method_bc_actor  the method with policy.separate_bc_actor (IBRL: a pure-BC actor beside the TD3+BC one;
+                   the shipped o2o_demo_rl has it: these three are measured with --method o2o_demo_rl_single_actor)
   method_bc_actor_pessimistic  the same, the two actions compared by the min over the critics
   method_bc_actor_margin1  the same, the RL action only where mean - 1 std (over the critics) of its
                            advantage over the BC action is positive
@@ -55,7 +56,12 @@ VARIANTS = {
     "method_bc_actor_margin1": {"separate_bc_actor": True, "best_of_actors_margin": 1.0},
 }
 # pure BC clones the demos' own goals: hindsight goals would relabel what it imitates
-PURE_BC = {"her_ratio": 0.0, "best_of_actors": False}
+PURE_BC = {
+    "her_ratio": 0.0,
+    "best_of_actors": False,
+    "separate_bc_actor": False,
+    "best_of_actors_margin": 0.0,
+}
 
 
 def run_cell(

@@ -49,3 +49,16 @@ def test_the_readmes_python_example_runs_a_shipped_policy():
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "success: True" in proc.stdout
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda p: p.name)
+def test_a_shipped_policy_was_trained_with_the_shipped_recipe_and_its_card_says_so(model):
+    trained = json.loads((model / "train_config.json").read_text())
+    configs = Path(__file__).resolve().parents[1] / "configs" / "o2o"
+    recipe = json.loads((configs / f"{trained['task']}_state.json").read_text())
+    differs = {
+        k for k, v in recipe["policy"].items() if k != "device" and trained["policy"].get(k) != v
+    }  # ("auto" resolves to the run's device)
+    assert not differs, differs
+    card = (model / "README.md").read_text()
+    assert "a pure-BC actor beside the RL actor (IBRL)" in card and "hindsight goals (HER)" in card

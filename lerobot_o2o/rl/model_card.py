@@ -22,11 +22,21 @@ def model_card(
     env_flags = f"--env.type=o2o_fetch --env.task={task}" + (
         " --env.obs_type=state" if obs == "state" else ""
     )
+    margin = policy.get("best_of_actors_margin")
+    ibrl = (
+        "a pure-BC actor beside the RL actor (IBRL)"
+        if policy.get("separate_bc_actor")
+        else "the better of the RL and the end-of-offline actor (IBRL)"
+    ) + (
+        f", the RL action only where the critics' mean advantage of it exceeds {margin:g} std"
+        if margin
+        else ""
+    )
     techniques = [
         name
         for name, on in (
             ("hindsight goals (HER)", policy.get("her_ratio")),
-            ("the better of the RL and the end-of-offline actor (IBRL)", policy.get("best_of_actors")),
+            (ibrl, policy.get("best_of_actors")),
             ("a Q-filtered BC term", policy.get("bc_q_filter")),
             (f"{policy.get('num_critics', 2)} LayerNorm critics", policy.get("critic_layer_norm")),
             ("relative block and goal positions", policy.get("relative_positions")),

@@ -80,14 +80,15 @@ class O2OTD3Config(FeaturePolicyConfig):
     # Deviation (IBRL trains its BC actor by imitation alone): the end-of-offline actor that best_of_actors
     # and anchor_offline_actor keep is trained offline as pure BC on the demos at their recorded goals (the
     # pure-BC reference's objective and update count), beside the TD3+BC actor, instead of being that
-    # actor's copy; the policy acts with the better of the two from the end of offline on. False: the copy.
+    # actor's copy; the policy acts with the better of the two from the end of offline on. False: the copy
+    # (its end of offline was below pure BC on every seed of Push and PickAndPlace). The shipped recipe: true.
     separate_bc_actor: bool = False
     # Experimental: best_of_actors compares the two actions by the min over the critics instead of what the
     # actor maximises (Q1 of TD3's twins): the RL actor climbs Q1's errors, the other critic checks them.
     best_of_actors_pessimistic: bool = False
-    # Experimental: when acting, take the RL action only where the critics' lower confidence bound on its
-    # advantage over the BC action is positive: mean - margin * std over the critics of Q(s, a_RL) - Q(s,
-    # a_BC). With 10 demos the offline critics disagree most where the RL action leaves the demos, so the
+    # Deviation (the shipped recipe: 1): when acting, take the RL action only where the critics' lower
+    # bound on its advantage over the BC action is positive: mean - margin * std over the critics of
+    # Q(s, a_RL) - Q(s, a_BC). With 10 demos the offline critics disagree most where the RL action leaves the demos, so the
     # BC action keeps acting there (IBRL itself compares point estimates). TD targets keep the max. With
     # separate_bc_actor and 1 (3 seeds): end of offline Push 11/14/13% on 300 episodes (pure BC 11/11/14),
     # PickAndPlace 48/54/50% on 100 (pure BC 53/48/48); online no hand-over evaluation more than 10 points
@@ -127,7 +128,8 @@ class O2OTD3Config(FeaturePolicyConfig):
     # Deviation (pixels with finetune_encoder only; experimental, experiments/anchor_drift.py): the anchor reads a
     # frozen copy of the end-of-offline encoder (centre crop). Otherwise its input is the encoder the critic
     # keeps training online, so its frozen weights meet features they were never trained on and its BC
-    # targets drift with the encoder. False = the anchor reads the current encoder.
+    # targets drift with the encoder. With best_of_actors the anchor is also IBRL's second actor, and it
+    # reads the frozen copy when acting and in TD targets too. False = the anchor reads the current encoder.
     anchor_frozen_encoder: bool = False
     # Experimental (pixels with finetune_encoder only): false stops the critic's gradient into the encoder in
     # lerobot-o2o-train's online updates, so actor and critics read the end-of-offline encoder from then on.
