@@ -399,15 +399,18 @@ class FeaturePolicy(PreTrainedPolicy):
         random_crop: bool = False,
         target: bool = False,
         actor_only: bool = False,
+        encoder: nn.Module | None = None,
     ) -> Tensor:
         """The critics' input ``(..., obs_dim)``: encoder features then normalised states (the actor reads
         its prefix, :meth:`actor_input`). ``target``: through the target encoder (fine-tuning's TD targets;
         the encoder itself otherwise). ``actor_only``: the actor's input alone ``(..., actor_obs_dim)``, which
-        needs no privileged state in ``batch`` (acting)."""
+        needs no privileged state in ``batch`` (acting). ``encoder``: through this copy of the encoder
+        instead (o2o_td3's frozen end-of-offline one)."""
         parts = []
         if self.encoder is not None:
             images = {k: batch[k] for k in self.config.camera_keys}
-            encoder = self.encoder_target if target and self.encoder_target is not None else self.encoder
+            if encoder is None:
+                encoder = self.encoder_target if target and self.encoder_target is not None else self.encoder
             with torch.set_grad_enabled(torch.is_grad_enabled() and self.config.finetune_encoder):
                 parts.append(encoder(images, random_crop=random_crop))
         keys = self.config.actor_state_keys if actor_only else self.config.state_keys

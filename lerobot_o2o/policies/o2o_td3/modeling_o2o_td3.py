@@ -117,9 +117,7 @@ class O2OTD3Policy(FeaturePolicy):
         encoder (centre crop), or None where it reads the policy's own features."""
         if not self.offline_actor_reads_frozen_encoder:
             return None
-        images = {k: batch[k] for k in self.config.camera_keys}
-        states = self.states(batch, self.config.actor_state_keys)
-        return torch.cat([self.encoder_offline(images), states], dim=-1)
+        return self.observation_features(batch, actor_only=True, encoder=self.encoder_offline)
 
     @property
     def uses_best_of_actors(self) -> bool:
