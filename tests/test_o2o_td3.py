@@ -207,6 +207,16 @@ def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(smok
 
 
 @pytest.mark.slow
+def test_with_two_actors_the_eval_log_says_how_often_the_rl_actor_acted_and_bootstrapped(tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    cfg = small_config(tmp_path / "run")
+    cfg.online_steps, cfg.eval.every, cfg.policy.best_of_actors = 30, 30, True
+    rows = [json.loads(line) for line in (train(cfg) / "eval.jsonl").read_text().splitlines()]
+    assert "explore_rl_share" not in rows[0] and "train_target_rl_share" not in rows[0]  # offline: one actor
+    assert 0.0 <= rows[1]["explore_rl_share"] <= 1.0 and 0.0 <= rows[1]["train_target_rl_share"] <= 1.0
+
+
 def test_lerobot_eval_evaluates_the_trained_policy(smoke_run, tmp_path):
     run_lerobot_eval(smoke_run / "policy", tmp_path / "eval", 2, "--env.obs_type=state")
 
@@ -864,6 +874,13 @@ def test_best_of_actors_acts_and_bootstraps_with_the_action_the_critic_values_mo
     assert 0 < (q_off > q_rl).sum() < 16  # both actors win somewhere
     explored = policy.explore(b["obs"], t=policy.config.offline_steps + 100, rng=rng)
     assert explored.shape == (16, 4) and np.abs(explored).max() <= 1.0
+    # without noise the behaviour proposals are the two deterministic actions: it reports how often the
+    # RL actor acted, and the TD target how often the RL actor's next action bootstrapped
+    policy.config.exploration_noise = 0.0
+    policy.explore(b["obs"], t=policy.config.offline_steps + 100, rng=rng)
+    assert policy.explore_info == {"rl_share": pytest.approx((q_off <= q_rl).float().mean().item())}
+    _, info = policy.td3_loss(b["obs"], b["action"], b["reward"], b["next_obs"], b["terminal"], 0.0)
+    assert 0.0 < info["target_rl_share"] < 1.0
 
 
 def test_the_margin_acts_with_the_rl_action_only_where_the_critics_lower_bound_on_its_advantage_is_positive():

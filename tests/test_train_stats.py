@@ -26,6 +26,18 @@ def test_train_stats_average_each_metric_over_the_updates_that_reported_it_then_
     assert stats.row() == {"explore_episodes": 0}
 
 
+def test_the_behaviour_policys_reports_are_averaged_per_env_step_and_survive_a_checkpoint():
+    stats = TrainStats()
+    for share in (1.0, 0.0, 0.0, 1.0):
+        stats.add_behaviour({"rl_share": share})
+    stats.add_behaviour({})  # a policy with nothing to report
+    resumed = TrainStats()
+    resumed.load_state_dict(stats.state_dict())
+    assert resumed.row() == {"explore_rl_share": 0.5, "explore_episodes": 0}
+    resumed.load_state_dict({"sums": {}, "counts": {}, "episodes": []})  # a checkpoint from before them
+    assert resumed.row() == {"explore_episodes": 0}
+
+
 def test_eval_csv_has_every_rows_columns_when_rows_differ(tmp_path):
     # a run resumed from a checkpoint written before the training columns existed
     rows = [{"env_step": 0, "success": 0.2}, {"env_step": 1000, "success": 0.5, "train_q_mean": -3.0}]

@@ -358,6 +358,9 @@ class FeaturePolicy(PreTrainedPolicy):
         actor_state_dim = self.state_input.dim if config.actor_state_keys == config.state_keys else None
         self.actor_obs_dim = feature_dim + (actor_state_dim or self.state_input.actor_raw_dim)
         self.action_dim = config.action_feature.shape[0]
+        # What the last explore() call reports about how it chose (e.g. which actor acted): the trainer
+        # averages it into the eval log's explore_* columns.
+        self.explore_info: dict[str, float] = {}
 
     def _make_encoder(self) -> nn.Module:
         from lerobot_o2o.encoders.config import CurlConfig

@@ -18,6 +18,7 @@ class TrainStats:
         self.sums: dict[str, float] = defaultdict(float)
         self.counts: dict[str, int] = defaultdict(int)
         self.episodes: list[bool] = []
+        self.behaviour: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])  # key -> [sum, count]
 
     def add_update(self, info: dict[str, float]) -> None:
         """One update's metrics (keys a policy reports only on some updates, e.g. lambda, count those)."""
@@ -26,14 +27,22 @@ class TrainStats:
                 self.sums[key] += float(value)
                 self.counts[key] += 1
 
+    def add_behaviour(self, info: dict[str, float]) -> None:
+        """One env step's report of how the behaviour policy chose (``policy.explore_info``)."""
+        for key, value in info.items():
+            self.behaviour[key][0] += float(value)
+            self.behaviour[key][1] += 1
+
     def add_episode(self, success: bool) -> None:
         """A finished online episode of the behaviour policy (exploration noise included)."""
         self.episodes.append(bool(success))
 
     def row(self) -> dict[str, float | int]:
-        """``train_<metric>`` means, ``explore_episodes`` and ``explore_success`` (episodes finished since
-        the last row; the success key only when there were some), then starts the next window."""
+        """``train_<metric>`` means, ``explore_<metric>`` means of the behaviour reports, ``explore_episodes``
+        and ``explore_success`` (episodes finished since the last row; the success key only when there
+        were some), then starts the next window."""
         row: dict[str, float | int] = {f"train_{k}": self.sums[k] / self.counts[k] for k in self.sums}
+        row |= {f"explore_{k}": total / count for k, (total, count) in self.behaviour.items()}
         row["explore_episodes"] = len(self.episodes)
         if self.episodes:
             row["explore_success"] = sum(self.episodes) / len(self.episodes)
@@ -42,10 +51,16 @@ class TrainStats:
 
     def state_dict(self) -> dict[str, object]:
         """The window so far (checkpointed, so a resumed run's next row covers the whole window)."""
-        return {"sums": dict(self.sums), "counts": dict(self.counts), "episodes": list(self.episodes)}
+        return {
+            "sums": dict(self.sums),
+            "counts": dict(self.counts),
+            "episodes": list(self.episodes),
+            "behaviour": {k: list(v) for k, v in self.behaviour.items()},
+        }
 
     def load_state_dict(self, state: dict[str, object]) -> None:
         self.reset()
         self.sums.update(state["sums"])
         self.counts.update(state["counts"])
         self.episodes.extend(state["episodes"])
+        self.behaviour.update({k: list(v) for k, v in state.get("behaviour", {}).items()})  # older: none

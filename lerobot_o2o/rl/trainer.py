@@ -442,6 +442,7 @@ class Trainer:
             while self.env_steps < cfg.online_steps:
                 t = pcfg.offline_steps + self.env_steps + 1  # the schedule's clock
                 action = self.featurizer.explore(batch, t, self.rng)[0]
+                self.train_stats.add_behaviour(self.policy.explore_info)
                 # the env steps (in its process: renders) while the updates run; they see the transitions
                 # up to the previous step's, whichever collector runs
                 self.collector.step_async(action)

@@ -132,23 +132,26 @@ class O2OTD3Policy(FeaturePolicy):
 
     def better_of(self, features: Tensor, action: Tensor, offline: Tensor | None = None) -> Tensor:
         """IBRL's choice: per sample, ``action`` or the end-of-offline actor's (``offline``, or its
-        deterministic action), whichever the critics value more; with ``best_of_actors_margin``, ``action``
-        only where the critics' lower bound on its advantage is positive. The critics need their full
-        inputs, so acting with a privileged critic is refused."""
+        deterministic action), whichever the critics value more (:meth:`chooses_rl`)."""
+        if offline is None:
+            offline = self.actor_offline(self.actor_input(features))
+        return torch.where(self.chooses_rl(features, action, offline).unsqueeze(-1), action, offline)
+
+    def chooses_rl(self, features: Tensor, action: Tensor, offline: Tensor) -> Tensor:
+        """(B,) bool: where IBRL's choice takes the RL ``action`` over the end-of-offline actor's
+        ``offline``; with ``best_of_actors_margin``, only where the critics' lower bound on its advantage is
+        positive. The critics need their full inputs, so acting with a privileged critic is refused."""
         if features.shape[-1] != self.obs_dim:
             raise ValueError(
                 "best_of_actors needs the critics' inputs when acting: not with privileged_critic"
             )
-        if offline is None:
-            offline = self.actor_offline(self.actor_input(features))
         q = self.critic(features.expand(2, *features.shape), torch.stack([action, offline]))
-        if self.config.best_of_actors_margin:  # the RL action where its advantage's lower bound is > 0
+        if self.config.best_of_actors_margin:
             advantage = q[:, 0] - q[:, 1]  # (num_critics, B)
-            lower = advantage.mean(0) - self.config.best_of_actors_margin * advantage.std(0)
-            return torch.where((lower > 0).unsqueeze(-1), action, offline)
+            return advantage.mean(0) - self.config.best_of_actors_margin * advantage.std(0) > 0
         # pessimistic: the RL actor maximises the critics' estimate, so it lands where they overestimate
         q = q.min(0).values if self.config.best_of_actors_pessimistic else self.actor_value(q)
-        return torch.where((q[1] > q[0]).unsqueeze(-1), offline, action)
+        return q[1] <= q[0]
 
     @property
     def actor_critics(self) -> int | None:
@@ -196,7 +199,9 @@ class O2OTD3Policy(FeaturePolicy):
             proposals = torch.as_tensor(
                 np.stack([action, offline]), dtype=features.dtype, device=features.device
             )
-            action = self.better_of(features, proposals[0], proposals[1]).cpu().numpy()
+            rl = self.chooses_rl(features, proposals[0], proposals[1])
+            self.explore_info = {"rl_share": rl.float().mean().item()}  # how often the RL actor acted
+            action = torch.where(rl.unsqueeze(-1), proposals[0], proposals[1]).cpu().numpy()
         return action.astype(np.float32)
 
     @torch.no_grad()
@@ -361,12 +366,16 @@ class O2OTD3Policy(FeaturePolicy):
                 both = self.critic_target(
                     next_obs.expand(2, *next_obs.shape), torch.stack([next_action, offline_action])
                 )
-                next_value = self.target_value(both).max(0).values
+                both = self.target_value(both)
+                next_value = both.max(0).values
+                target_rl_share = (both[0] >= both[1]).float().mean().item()
             else:
                 next_value = self.target_value(self.critic_target(next_obs, next_action))
             y = self.td_target(reward, terminal, next_value, discount)
         critic_loss, q = self.critic_loss(obs, action, y, valid)
         info = {"critic_loss": critic_loss.item(), "q_mean": q[0].mean().item(), "bc_weight": bc_weight}
+        if self.uses_best_of_actors and not offline:  # how often the RL actor's action made the TD target
+            info["target_rl_share"] = target_rl_share
         if cfg.conservative_weight:
             gap = self.conservative_gap(obs, action, valid)
             critic_loss = critic_loss + cfg.conservative_weight * gap
