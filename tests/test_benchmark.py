@@ -375,6 +375,8 @@ def test_each_pixel_cell_says_how_the_goal_reaches_its_policy():
     assert goal_input(cell("o2o_privileged_goal", privileged_environment_state=True)) == (
         "cameras (paper rig); actor reads true xyz (sim)"
     )
+    commanded = cell("o2o_goal", goal_vector=True, encoder_config={"camera_rig": "workspace_unmarked"})
+    assert goal_input(commanded) == "cameras (workspace_unmarked rig); goal xyz as a command"
 
 
 def test_a_pixel_cell_keeps_its_encoders_config_and_pretraining_data_beside_its_results(tmp_path):

@@ -291,3 +291,24 @@ def test_the_rig_changes_pixels_only():
     assert not np.array_equal(frames["paper"], frames["workspace"])
     with pytest.raises(ValueError, match="unknown camera rig 'side': choose one of paper, workspace"):
         O2OFetchEnv("reach", camera_rig="side")
+
+
+def test_the_unmarked_rig_draws_no_goal_and_hindsight_refuses_views_that_show_one():
+    # for a policy given the goal as a vector: a drawn goal would contradict HER's relabelled goals
+    from lerobot_o2o.envs.cameras import check_views_hide_goal
+    from lerobot_o2o.envs.visibility import Visibility
+
+    env = O2OFetchEnv("push", image_size=64, camera_rig="workspace_unmarked")
+    obs, _ = env.reset(seed=0)
+    seen = Visibility(env)
+    assert all(seen.pixels(view)["goal"] == 0 for view in ("global", "wrist", "goal"))
+    assert seen.pixels("global")["block"] > 0  # the block is still drawn
+    seen.close()
+    env.close()
+    red = obs["pixels"]["global"].astype(int)
+    assert not ((red[..., 0] > 150) & (red[..., 1] < 80) & (red[..., 2] < 80)).any()
+    check_views_hide_goal(["global", "wrist"], "workspace_unmarked")
+    with pytest.raises(ValueError, match=r"the goal camera .* and the 'workspace' rig's goal marker show"):
+        check_views_hide_goal(["global", "wrist", "goal"], "workspace")
+    with pytest.raises(ValueError, match=r"but the goal camera \(aimed at the recorded goal\) show"):
+        check_views_hide_goal(["global", "goal"], "workspace_unmarked")

@@ -46,13 +46,21 @@ def test_cropped_maps_of_the_whole_image_equal_encoding_the_image_crop(readout, 
 
 
 def pixel_policy(
-    tmp_path: Path, cls=O2OTD3Policy, config_class=O2OTD3Config, finetune_encoder=True, **kwargs
+    tmp_path: Path,
+    cls=O2OTD3Policy,
+    config_class=O2OTD3Config,
+    finetune_encoder=True,
+    environment_state=0,
+    **kwargs,
 ):
+    """``environment_state``: the width of an observation.environment_state input (0: none)."""
     curl = CurlConfig(readout="spatial_softmax", **TINY)
     torch.manual_seed(0)
     save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
     inputs = {f"observation.images.{c}": PolicyFeature(FeatureType.VISUAL, (3, 40, 40)) for c in CAMERAS}
     inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (10,))
+    if environment_state:
+        inputs["observation.environment_state"] = PolicyFeature(FeatureType.ENV, (environment_state,))
     config = config_class(
         device="cpu",
         push_to_hub=False,
@@ -344,3 +352,29 @@ def test_the_crops_of_a_stored_frame_are_independent_crops_encoded_in_one_call(t
     nearest = distance.min(dim=1)
     assert nearest.values.max() < 1e-2  # (float16 storage)
     assert len(set(nearest.indices.tolist())) == 6
+
+
+def test_goal_vector_gives_the_networks_the_goal_and_never_the_block(tmp_path):
+    # Push's environment_state: block xyz (0:3), goal xyz (3:6), the block's motion (6:15)
+    policy = pixel_policy(
+        tmp_path, environment_state=15, goal_vector=True, relative_positions=True, her_ratio=0.8
+    )
+    state_input = policy.state_input
+    assert policy.config.state_keys == ["observation.state", "observation.environment_state"]
+    assert state_input.raw_dim == 25  # what the buffer stores: all of it, the block for HER's achieved goal
+    assert state_input.dim == 10 + 3 + 3  # robot, goal, goal - gripper: no block, no goal - block
+    assert policy.actor_obs_dim == policy.obs_dim  # the goal is a command, not privileged
+    raw = torch.randn(8, 25)
+    state_input.fit(raw)
+    moved_block = raw.clone()
+    moved_block[:, [10, 11, 12, *range(16, 25)]] += 1.0
+    torch.testing.assert_close(state_input(moved_block), state_input(raw), rtol=0, atol=0)
+    moved_goal = raw.clone()
+    moved_goal[:, 13:16] += 0.1
+    assert not torch.allclose(state_input(moved_goal), state_input(raw))
+    with pytest.raises(ValueError, match=r"or give them the goal as a vector \(goal_vector=true\)"):
+        pixel_policy(tmp_path / "no_goal", environment_state=15, her_ratio=0.8)
+    with pytest.raises(ValueError, match="goal_vector is for pixel policies"):
+        O2OTD3Config(goal_vector=True)
+    with pytest.raises(ValueError, match="goal_vector gives the policy the goal alone"):
+        pixel_policy(tmp_path / "both", environment_state=15, goal_vector=True, privileged_critic=True)

@@ -287,14 +287,17 @@ def _stages(evals: list[dict[str, Any] | None], names: list[str]) -> str:
 
 
 def goal_input(cell: Cell) -> str:
-    """How the goal (and any simulator label) reaches a cell's policy: through the cameras only, or also as
-    the true xyz a simulator gives (read from its seeds' resolved configs)."""
+    """How the goal (and any simulator label) reaches a cell's policy: through the cameras only, also as the
+    xyz a user commands (goal_vector), or as the true xyz a simulator gives (read from its seeds' resolved
+    configs)."""
     if cell.obs == "state":
         return "xyz (state)"
     policy = next(iter(cell.configs.values()), {}).get("policy", {})
     # an encoder from before camera rigs were named saw the first rig ("paper", envs/cameras.py)
     rig = (policy.get("encoder_config") or {}).get("camera_rig") or "paper"
     notes = [f"cameras ({rig} rig)"]
+    if policy.get("goal_vector"):
+        notes.append("goal xyz as a command")
     if policy.get("privileged_environment_state"):
         notes.append("actor reads true xyz (sim)")
     if policy.get("privileged_critic"):

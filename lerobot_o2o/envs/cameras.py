@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from lerobot_o2o.errors import ConfigError
+
 CAMERA_NAMES = ("global", "wrist", "goal")
 CAMERA_PREFIX = "o2o_"  # model-level names, so they cannot clash with the stock cameras
 GOAL_DISC = CAMERA_PREFIX + "goal_disc"  # the drawn goal region on the table (a site: no physics)
@@ -42,7 +44,7 @@ class Rig:
     global_eye: tuple[float, float, float]  # world position of the fixed global camera
     global_target: tuple[float, float, float]  # the point it looks at
     global_fovy: float  # its vertical field of view, degrees
-    goal_sphere_radius: float  # the stock goal marker (a red sphere at the goal); stock 0.02 m
+    goal_sphere_radius: float  # the stock goal marker (a red sphere at the goal); stock 0.02 m; 0: hidden
     goal_disc_radius: float  # 0: none; else a flat disc of this radius on the table under the goal
 
 
@@ -55,6 +57,9 @@ RIGS: dict[str, Rig] = {
     # above the block rarely hides it; the success region (5 cm around the goal) drawn as a disc on the table
     # under the goal, so the goal's x, y show in every view even while the sphere is hidden.
     "workspace": Rig("workspace", (1.85, 0.10, 0.85), (1.32, 0.75, 0.48), 36.0, 0.02, 0.05),
+    # The workspace view with no goal drawn: for a policy given the goal as a vector (goal_vector), whose
+    # hindsight-relabelled goals a drawn marker would contradict.
+    "workspace_unmarked": Rig("workspace_unmarked", (1.85, 0.10, 0.85), (1.32, 0.75, 0.48), 36.0, 0.0, 0.0),
 }
 DEFAULT_RIG = "workspace"
 
@@ -63,6 +68,21 @@ def check_rig(name: str) -> Rig:
     if name not in RIGS:
         raise ValueError(f"unknown camera rig {name!r}: choose one of {', '.join(RIGS)}")
     return RIGS[name]
+
+
+def check_views_hide_goal(cameras: list[str], rig_name: str) -> None:
+    """Hindsight relabelling swaps the goal a policy reads as a vector (goal_vector): views that show the
+    recorded goal would contradict the relabelled one, so they are refused."""
+    rig = check_rig(rig_name)
+    shown = ["the goal camera (aimed at the recorded goal)"] if "goal" in cameras else []
+    if rig.goal_sphere_radius or rig.goal_disc_radius:
+        shown.append(f"the {rig.name!r} rig's goal marker")
+    if shown:
+        raise ConfigError(
+            f"her_ratio with goal_vector relabels the goal, but {' and '.join(shown)} show the recorded "
+            "one: record the dataset with --camera_rig=workspace_unmarked and pretrain its encoder on "
+            "cameras [global, wrist], or set her_ratio=0"
+        )
 
 
 # Wrist camera in the gripper_link frame: +x points out along the fingers (down in the world, since
@@ -131,7 +151,9 @@ def add_cameras(spec: mujoco.MjSpec, rig: Rig) -> None:
     )
     goal = spec.site("target0")
     if goal is not None:
-        goal.size = [rig.goal_sphere_radius] * 3
+        goal.size = [rig.goal_sphere_radius or goal.size[0]] * 3
+        if not rig.goal_sphere_radius:  # kept (the stock env moves it), drawn fully transparent
+            goal.rgba = [goal.rgba[0], goal.rgba[1], goal.rgba[2], 0.0]
     if rig.goal_disc_radius > 0:
         # Moved under the goal after every reset by `place_goal_disc`; same red as the stock marker. On a
         # body of its own appended last, so the stock sites keep their indices (the stock env offsets the

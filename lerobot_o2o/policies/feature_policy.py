@@ -64,6 +64,13 @@ class FeaturePolicyConfig(PreTrainedConfig):
     # goal) from what the pixel pipeline costs (crop noise, feature scale); env obs_type
     # "pixels_agent_pos_env_state" provides it at evaluation.
     privileged_environment_state: bool = False
+    # Pixel mode: also give actor and critics the goal as a vector, the goal's xyz the way a user commands
+    # a task (the goal columns of observation.environment_state; the block's never reach the networks,
+    # though the replay buffer keeps them for hindsight's achieved goal). False: the goal reaches the
+    # policy through the cameras alone (the paper). True lets HER relabel the goal from pixels
+    # (her_ratio); the views must then not show the recorded goal (no goal camera, the camera rig
+    # "workspace_unmarked"), or the images contradict the relabelled goal.
+    goal_vector: bool = False
     # Experimental deviation (asymmetric actor-critic, Pinto et al. 2018), pixel mode only: the critics also
     # read the true block and goal xyz (observation.environment_state) from the simulator; the actor never
     # does, so the trained policy still acts from pixels and robot state alone (lerobot-eval needs no
@@ -140,6 +147,16 @@ class FeaturePolicyConfig(PreTrainedConfig):
                 "privileged_critic and privileged_environment_state both set: the first keeps the true "
                 "state from the actor, the second gives it to the actor too; choose one"
             )
+        if self.goal_vector and not self.uses_pixels:
+            raise ConfigError(
+                "goal_vector is for pixel policies (the state mode reads the goal's xyz already): set "
+                "encoder_path or drop goal_vector"
+            )
+        if self.goal_vector and self.reads_true_block:
+            raise ConfigError(
+                "goal_vector gives the policy the goal alone, privileged_environment_state and "
+                "privileged_critic the block too: choose one"
+            )
         if self.achieved_goal not in ACHIEVED_GOALS:
             raise ConfigError(f"achieved_goal={self.achieved_goal!r}: choose one of {list(ACHIEVED_GOALS)}")
         if self.state_std_floor < 0 or self.state_clip < 0:
@@ -185,7 +202,13 @@ class FeaturePolicyConfig(PreTrainedConfig):
 
     @property
     def reads_environment_state(self) -> bool:
-        """Pixel mode: whether the policy takes the simulator's observation.environment_state (the actor with
+        """Pixel mode: whether the policy takes observation.environment_state (its goal columns alone with
+        goal_vector; the simulator's block too with the privileged fields)."""
+        return self.goal_vector or self.reads_true_block
+
+    @property
+    def reads_true_block(self) -> bool:
+        """Pixel mode: whether a network reads the simulator's block position (sim only: the actor with
         privileged_environment_state, the critics alone with privileged_critic)."""
         return self.privileged_environment_state or self.privileged_critic
 
@@ -224,23 +247,31 @@ class StateInput(nn.Module):
         self.raw_dim = int(sum(widths))
         self.actor_raw_dim = int(sum(config.input_features[k].shape[0] for k in config.actor_state_keys))
         # (a, b) column pairs: a relative position is raw[a] - raw[b]
+        # The raw columns the networks read: all, or with goal_vector environment_state's goal alone (the
+        # buffer stores the rest, the block, for hindsight's achieved goal)
+        self.kept = list(range(self.raw_dim))
+        if config.goal_vector:
+            key = "observation.environment_state"
+            hidden = set(self.columns(key, slice(0, config.input_features[key].shape[0])))
+            hidden -= set(self.columns(key, GOAL_COLUMNS))
+            self.kept = [c for c in self.kept if c not in hidden]
         self.pairs: list[tuple[list[int], list[int]]] = []
         if config.relative_positions:
             gripper = self.columns("observation.state", GRIPPER_COLUMNS)
             achieved = gripper
-            if config.achieved_goal == "block":
+            if config.achieved_goal == "block" and not config.goal_vector:  # (goal_vector: no block in)
                 achieved = self.columns("observation.environment_state", BLOCK_COLUMNS)
                 self.pairs.append((achieved, gripper))
             self.pairs.append((self.columns("observation.environment_state", GOAL_COLUMNS), achieved))
-        self.dim = self.raw_dim + 3 * len(self.pairs)
+        self.dim = len(self.kept) + 3 * len(self.pairs)
         mean, std = torch.zeros(self.dim), torch.ones(self.dim)
         if dataset_stats is not None:
             raw_mean = torch.cat([_stat(dataset_stats, k, "mean") for k in config.state_keys])
             raw_std = torch.cat([_stat(dataset_stats, k, "std") for k in config.state_keys])
             rel_mean = [raw_mean[a] - raw_mean[b] for a, b in self.pairs]
             rel_std = [(raw_std[a] ** 2 + raw_std[b] ** 2).sqrt() for a, b in self.pairs]
-            mean = torch.cat([raw_mean, *rel_mean])
-            std = torch.cat([raw_std, *rel_std]).clamp(min=config.state_std_floor or 1e-8)
+            mean = torch.cat([raw_mean[self.kept], *rel_mean])
+            std = torch.cat([raw_std[self.kept], *rel_std]).clamp(min=config.state_std_floor or 1e-8)
         self.register_buffer("mean", mean)
         self.register_buffer("std", std)
         self.std_floor = config.state_std_floor or 1e-8
@@ -248,7 +279,7 @@ class StateInput(nn.Module):
     @torch.no_grad()
     def fit(self, raw: Tensor) -> None:
         """Set the statistics from raw frames ``(N, raw_dim)`` (the demos), derived entries included."""
-        derived = torch.cat([raw, *(raw[..., a] - raw[..., b] for a, b in self.pairs)], dim=-1)
+        derived = self.derived(raw)
         self.mean.copy_(derived.mean(0))
         self.std.copy_(derived.std(0, correction=0).clamp(min=self.std_floor))
 
@@ -258,12 +289,17 @@ class StateInput(nn.Module):
             raise ValueError(f"{key} is not among the policy's state inputs {list(self.offsets)}")
         return list(range(self.offsets[key] + columns.start, self.offsets[key] + columns.stop))
 
+    def derived(self, raw: Tensor) -> Tensor:
+        """``(..., raw_dim)`` -> the kept columns, then the relative positions ``(..., dim)``, unnormalised."""
+        kept = raw if len(self.kept) == self.raw_dim else raw[..., self.kept]
+        return torch.cat([kept, *(raw[..., a] - raw[..., b] for a, b in self.pairs)], dim=-1)
+
     def forward(self, raw: Tensor) -> Tensor:
         """``(..., raw_dim)`` -> ``(..., dim)``; or the actor's prefix ``(..., actor_raw_dim)`` -> its
         normalised prefix (the actor reads no privileged state, so none of it is derived)."""
         n = raw.shape[-1]
         if n == self.raw_dim:
-            raw = torch.cat([raw, *(raw[..., a] - raw[..., b] for a, b in self.pairs)], dim=-1)
+            raw = self.derived(raw)
             n = self.dim
         elif n != self.actor_raw_dim:
             raise ValueError(f"raw state of width {n}: expected {self.raw_dim} (or {self.actor_raw_dim})")

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from lerobot.configs import PreTrainedConfig
 
-from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
+from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig, check_views_hide_goal
 from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
 from lerobot_o2o.errors import ConfigError, InputNotFoundError, OutputExistsError
 from lerobot_o2o.policies.feature_policy import STATE_KEYS
@@ -235,11 +235,15 @@ class Trainer:
                     "an encoder pretrained on this dataset's cameras (lerobot-o2o-pretrain)"
                 )
             check_dataset_rig(self.dataset, cfg.camera_rig, self._encoder_setting(pcfg, "camera_rig"))
+            if getattr(pcfg, "her_ratio", 0.0) and pcfg.goal_vector:
+                check_views_hide_goal(self._encoder_setting(pcfg, "cameras"), cfg.camera_rig)
             keep += ["observation.state"] if pcfg.use_agent_pos else []
             if pcfg.reads_environment_state:
                 if "observation.environment_state" not in features:
-                    field_name = (
-                        "privileged_critic" if pcfg.privileged_critic else "privileged_environment_state"
+                    field_name = next(
+                        f
+                        for f in ("goal_vector", "privileged_critic", "privileged_environment_state")
+                        if getattr(pcfg, f)
                     )
                     raise ConfigError(
                         f"{field_name} needs observation.environment_state, which dataset "

@@ -45,7 +45,8 @@ class O2OTD3Policy(FeaturePolicy):
         if config.her_ratio and "observation.environment_state" not in config.actor_state_keys:
             raise ConfigError(
                 "her_ratio relabels the goal, which must be a vector input of the actor "
-                "(observation.environment_state, the state mode): set her_ratio=0 for pixel policies"
+                "(observation.environment_state): set her_ratio=0 for pixel policies, or give them the goal "
+                "as a vector (goal_vector=true)"
             )
         self.actor = nn.Sequential(mlp(self.actor_obs_dim, self.action_dim, config.hidden_dims), nn.Tanh())
         self.critic = CriticEnsemble(
