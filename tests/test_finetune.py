@@ -372,6 +372,14 @@ def test_goal_vector_gives_the_networks_the_goal_and_never_the_block(tmp_path):
     moved_goal = raw.clone()
     moved_goal[:, 13:16] += 0.1
     assert not torch.allclose(state_input(moved_goal), state_input(raw))
+    # built from a dataset's statistics (as lerobot-train builds it): the same columns
+    stats = {
+        "observation.state": {"mean": np.arange(10.0), "std": np.ones(10)},
+        "observation.environment_state": {"mean": np.arange(10.0, 25.0), "std": np.ones(15)},
+    }
+    from_stats = O2OTD3Policy(policy.config, dataset_stats=stats).state_input
+    torch.testing.assert_close(from_stats.mean[:13], torch.tensor([*range(10), 13.0, 14.0, 15.0]))
+    assert from_stats.mean.shape == (16,)
     with pytest.raises(ValueError, match=r"or give them the goal as a vector \(goal_vector=true\)"):
         pixel_policy(tmp_path / "no_goal", environment_state=15, her_ratio=0.8)
     with pytest.raises(ValueError, match="goal_vector is for pixel policies"):
