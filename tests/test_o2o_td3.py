@@ -301,18 +301,24 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
     assert 0.0 < trainer._own_load() <= len(os.sched_getaffinity(0)) + 0.5  # this test run has been busy
     state = small_config(tmp_path / "state")
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
-    # (load average, this process's own load) -> threads on 2 cores: only the other processes' load counts
-    for load, own, threads in (
-        (0.2, 0.0, 2),
-        (0.9, 0.0, 1),
-        (1.6, 0.0, 1),
-        (5.0, 0.0, 1),
-        (1.0, 1.0, 2),
-        (2.0, 1.0, 1),
+    # (load average, this process's own load, other processes' busy cores now) -> threads on 2 cores:
+    # only the other processes' load counts, and the lower of the average and the instant
+    for load, own, now, threads in (
+        (0.2, 0.0, 2.0, 2),
+        (0.9, 0.0, 2.0, 1),
+        (1.6, 0.0, 2.0, 1),
+        (5.0, 0.0, 2.0, 1),
+        (1.0, 1.0, 2.0, 2),
+        (2.0, 1.0, 2.0, 1),
+        (1.6, 0.0, 0.1, 2),  # a job that ended seconds ago still weighs on the minute's average
+        (0.3, 0.0, 1.0, 2),  # a burst now, idle over the minute
     ):
         monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
         monkeypatch.setattr(trainer, "_own_load", lambda own=own: own)
-        assert _torch_threads(state) == threads, (load, own)
+        monkeypatch.setattr(trainer, "_busy_now", lambda now=now: now)
+        assert _torch_threads(state) == threads, (load, own, now)
+    monkeypatch.undo()
+    assert 0.0 <= trainer._busy_now(0.05) <= (os.cpu_count() or 1) + 0.5  # /proc/stat: all of them
     pixels = small_config(tmp_path / "run")
     pixels.policy.encoder_path = "outputs/encoders/reach_expert"
     assert _torch_threads(pixels) == 1

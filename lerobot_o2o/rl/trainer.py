@@ -112,8 +112,8 @@ class TrainConfig:
     # A run directory or its checkpoint/ folder; copy it first if that run is still writing checkpoints.
     branch_from: str | None = None
     log_every: int = 500  # updates between training-metric log lines
-    # torch intra-op threads; 0 = auto: from true state one per core that the last minute's load left idle
-    # (alone on 2 cores a short PickAndPlace run took 68 s on 2 threads, 88 s on 1; beside a CURL pretrain
+    # torch intra-op threads; 0 = auto: from true state one per core that other processes leave idle (the
+    # lower of the last minute's load average and the last quarter second's busy cores) (alone on 2 cores a short PickAndPlace run took 68 s on 2 threads, 88 s on 1; beside a CURL pretrain
     # and a pixel run, 2 threads made 1.3-1.8 offline updates/s against 36 on 1), 1 from pixels, where the
     # renderer shares the cores (beside one other CPU-bound process an update took 19.0 ms on 2 threads vs
     # 8.4 ms on 1; experiments/torch_threads.py). Pass 1 when runs start together on shared cores.
@@ -152,16 +152,41 @@ class TrainConfig:
 
 def _torch_threads(cfg: TrainConfig) -> int:
     """``cfg.torch_threads``, or for 0 (auto) 1 from pixels and, from true state, one per usable core
-    that other processes left idle over the last minute: a thread more than the idle cores costs far more
-    (spinning threads wait on each other) than one thread less does."""
+    that other processes leave idle: a thread more than the idle cores costs far more (spinning threads
+    wait on each other) than one thread less does. Other processes' load is the lower of the last minute's
+    average and the last quarter second's: the average alone still counts a job that just ended for a
+    minute, the instant alone a job that is between two bursts."""
     if cfg.torch_threads:
         return cfg.torch_threads
     if cfg.policy.encoder_path:
         return 1
     cores = len(os.sched_getaffinity(0))
     # a test run's or a notebook's own load is not another job's
-    others = max(0.0, os.getloadavg()[0] - _own_load())
+    others = min(max(0.0, os.getloadavg()[0] - _own_load()), _busy_now())
     return max(1, min(cores, round(cores - others)))
+
+
+def _busy_now(seconds: float = 0.25) -> float:
+    """Cores other processes kept busy over the next ``seconds`` (machine-wide busy time from
+    ``/proc/stat`` less this process's own); infinite where it cannot be read (the average decides)."""
+
+    def busy_and_total() -> tuple[int, int]:
+        ticks = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+        idle = ticks[3] + (ticks[4] if len(ticks) > 4 else 0)  # idle + iowait
+        return sum(ticks) - idle, sum(ticks)
+
+    try:
+        busy0, total0 = busy_and_total()
+        own0 = time.process_time()
+        time.sleep(seconds)
+        busy1, total1 = busy_and_total()
+        own = time.process_time() - own0
+    except (OSError, ValueError, IndexError):
+        return math.inf
+    elapsed = (total1 - total0) / os.sysconf("SC_CLK_TCK") / max(os.cpu_count() or 1, 1)  # wall seconds
+    if elapsed <= 0:
+        return math.inf
+    return max(0.0, ((busy1 - busy0) / os.sysconf("SC_CLK_TCK") - own) / elapsed)
 
 
 def _own_load() -> float:
