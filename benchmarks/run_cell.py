@@ -12,6 +12,7 @@ goes to lerobot-o2o-train (e.g. ``--policy.device=cuda``).
 import argparse
 import logging
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -23,6 +24,7 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     import lerobot_policy_o2o  # noqa: F401  (registers the policy and env types)
     from lerobot_o2o.bench.cells import methods, run_cell
+    from lerobot_o2o.errors import O2OError
 
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -39,9 +41,20 @@ def main() -> None:
     )
     args, extra = parser.parse_known_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    out = run_cell(
-        args.task, args.method, args.seed, args.obs, args.online_steps, extra_args=extra, extend=args.extend
-    )
+    # a killed cell (SIGTERM) unwinds, so it releases its lock; it resumes from its last checkpoint
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    try:
+        out = run_cell(
+            args.task,
+            args.method,
+            args.seed,
+            args.obs,
+            args.online_steps,
+            extra_args=extra,
+            extend=args.extend,
+        )
+    except O2OError as error:
+        sys.exit(f"run_cell.py: error: {error}")
     print(f"results: {out}")
 
 

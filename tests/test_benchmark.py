@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -340,6 +341,25 @@ def test_a_cell_already_running_is_refused_with_its_lock_named(tmp_path):
     with pytest.raises(RuntimeError, match=r"already running .*seed0\.lock"):
         run_cell("reach", "o2o", 0, "state", results_root=tmp_path / "results", runs_root=tmp_path / "runs")
     assert lock.exists()  # someone else's lock is left alone
+
+
+def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
+    import subprocess
+
+    from lerobot_o2o.bench.cells import run_cell
+
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    lock = tmp_path / "runs" / "reach" / "o2o_state" / "seed0.lock"
+    lock.parent.mkdir(parents=True)
+    lock.write_text(str(gone.pid))
+    with pytest.raises(ValueError, match="--extend continues a cell that has run"):  # past the lock
+        run_cell("reach", "o2o", 0, "state", 2000, tmp_path / "results", tmp_path / "runs", extend=True)
+    assert not lock.exists()
+    lock.write_text(str(os.getpid()))  # a live owner: refused, its lock left alone
+    with pytest.raises(RuntimeError, match=r"already running .*seed0\.lock"):
+        run_cell("reach", "o2o", 0, "state", results_root=tmp_path / "results", runs_root=tmp_path / "runs")
+    assert lock.read_text() == str(os.getpid())
 
 
 def test_extending_a_cell_that_never_ran_is_refused_and_leaves_no_lock(tmp_path):

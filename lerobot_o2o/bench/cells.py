@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import json
 import logging
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -126,13 +127,7 @@ def run_cell(
     run_dir = Path(runs_root) / task / cell / f"seed{seed}"
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     lock = run_dir.parent / f"seed{seed}.lock"
-    try:
-        lock.open("x").close()  # one process per cell: two would resume and overwrite the same run
-    except FileExistsError:
-        raise CellRunningError(
-            f"cell {task}/{cell}/seed{seed} is already running ({lock} exists); if no process runs it "
-            "(a killed run leaves the lock behind), delete the lock and run again"
-        ) from None
+    _take_lock(lock, f"{task}/{cell}/seed{seed}")
     try:
         return _run_locked(
             task, method, cell, seed, obs, online_steps, run_dir, results_root, extra_args, extend
@@ -143,6 +138,35 @@ def run_cell(
 
 class CellRunningError(O2OError, RuntimeError):
     """Another process holds the cell's lock (or a killed one left it behind)."""
+
+
+def _take_lock(lock: Path, cell: str) -> None:
+    """One process per cell (two would resume and overwrite the same run): the lock holds its owner's pid,
+    and a lock whose owner is gone (a killed run) is taken over."""
+    for _ in range(2):
+        try:
+            with lock.open("x") as f:
+                f.write(str(os.getpid()))
+            return
+        except FileExistsError:
+            owner = lock.read_text().strip()
+            if not owner.isdigit() or _alive(int(owner)):
+                break
+            log.warning("%s: its lock names process %s, which is gone (killed): taking it over", cell, owner)
+            lock.unlink(missing_ok=True)
+    raise CellRunningError(
+        f"cell {cell} is already running ({lock} exists); if no process runs it, delete the lock and run again"
+    )
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
 
 
 def _run_locked(
