@@ -143,20 +143,27 @@ class CellRunningError(O2OError, RuntimeError):
 def _take_lock(lock: Path, cell: str) -> None:
     """One process per cell (two would resume and overwrite the same run): the lock holds its owner's pid,
     and a lock whose owner is gone (a killed run) is taken over."""
-    for _ in range(2):
-        try:
-            with lock.open("x") as f:
-                f.write(str(os.getpid()))
-            return
-        except FileExistsError:
-            owner = lock.read_text().strip()
-            if not owner.isdigit() or _alive(int(owner)):
-                break
-            log.warning("%s: its lock names process %s, which is gone (killed): taking it over", cell, owner)
-            lock.unlink(missing_ok=True)
-    raise CellRunningError(
+    running = CellRunningError(
         f"cell {cell} is already running ({lock} exists); if no process runs it, delete the lock and run again"
     )
+    try:
+        _create_lock(lock)
+        return
+    except FileExistsError:
+        owner = lock.read_text().strip()
+        if not owner.isdigit() or _alive(int(owner)):
+            raise running from None
+    log.warning("%s: its lock names process %s, which is gone (killed): taking it over", cell, owner)
+    lock.unlink(missing_ok=True)
+    try:
+        _create_lock(lock)
+    except FileExistsError:  # another process took it over first
+        raise running from None
+
+
+def _create_lock(lock: Path) -> None:
+    with lock.open("x") as f:
+        f.write(str(os.getpid()))
 
 
 def _alive(pid: int) -> bool:
@@ -165,7 +172,7 @@ def _alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     except PermissionError:  # someone else's process
-        return True
+        pass
     return True
 
 
