@@ -6,6 +6,7 @@ so the whole file stays well under a minute on 2 CPU cores.
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from lerobot_o2o.scripts import pretrain as pretrain_cli
 
 SIZE, CROP = 88, 84
 CAMERAS = ["global", "wrist", "goal"]
+DATASETS = Path(__file__).resolve().parents[1] / "datasets"
 TINY = {"image_size": SIZE, "crop_size": CROP, "feature_dim": 32, "num_filters": 8, "batch_size": 16}
 TINY_ARGS = [f"--curl.{k}={v}" for k, v in TINY.items()]
 
@@ -44,6 +46,7 @@ def write_dataset(root, cameras=CAMERAS, episodes=2, frames=12, size=SIZE):
         "observation.state": {"dtype": "float32", "shape": (10,), "names": None},
         "observation.environment_state": {"dtype": "float32", "shape": (6,), "names": None},
         "action": {"dtype": "float32", "shape": (4,), "names": None},
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
     }
     dataset = LeRobotDataset.create("o2o-tests/curl", fps=25, features=features, root=root, use_videos=False)
     rng = np.random.default_rng(0)
@@ -54,6 +57,9 @@ def write_dataset(root, cameras=CAMERAS, episodes=2, frames=12, size=SIZE):
             frame["observation.state"] = rng.standard_normal(10).astype(np.float32)
             frame["observation.environment_state"] = rng.standard_normal(6).astype(np.float32)
             frame["action"] = np.zeros(4, dtype=np.float32)
+            frame["next.reward"] = np.array(
+                [-float(t < frames // 2)], dtype=np.float32
+            )  # success from halfway
             dataset.add_frame({**frame, "task": "test"})
         dataset.save_episode()
     dataset.finalize()
@@ -197,7 +203,7 @@ def test_keypoint_encoder_has_its_readout_and_reloads_with_identical_features(fr
         CurlConfig(readout="keypoints")
 
 
-@pytest.mark.parametrize("name", ["action", "environment_state"])
+@pytest.mark.parametrize("name", ["action", "environment_state", "hindsight_goal"])
 def test_an_auxiliary_head_learns_its_per_frame_target_and_needs_it(frames, name):
     stacked = frames.stacked(CAMERAS)
     # A target the image determines: each view's mean brightness, so the head can learn it; the
@@ -218,7 +224,50 @@ def test_an_auxiliary_head_learns_its_per_frame_target_and_needs_it(frames, name
         CurlConfig(**{f"{name}_weight": -1.0})
 
 
-_ARG = {"action": "actions", "environment_state": "environment_state"}
+_ARG = {"action": "actions", "environment_state": "environment_state", "hindsight_goal": "hindsight_goal"}
+
+
+def test_hindsight_goals_label_each_episode_with_where_its_gripper_was_at_success():
+    from lerobot_o2o.encoders.hindsight import hindsight_goals
+
+    gripper = np.arange(24, dtype=np.float32).reshape(8, 3)
+    episode = np.array([0, 0, 0, 1, 1, 1, 2, 2])
+    # next.reward: episode 0 succeeds on arriving at frames 1 and 2; episode 1 only on its last step, which
+    # reaches no recorded frame (and must not leak into episode 2's first frame); episode 2 never.
+    reward = np.array([0, 0, -1, -1, -1, 0, -1, -1], dtype=np.float32)[:, None]
+    targets = hindsight_goals(gripper, reward, episode)
+    goal = gripper[1:3].mean(0)
+    np.testing.assert_allclose(targets[:3, :3], np.tile(goal, (3, 1)))
+    np.testing.assert_allclose(targets[:3, 3:], goal - gripper[:3])
+    assert np.isnan(targets[3:]).all()
+
+
+@pytest.mark.parametrize(("name", "tolerance_cm"), [("reach_expert", 2.5), ("pick_and_place_expert", 1.5)])
+def test_hindsight_goals_of_the_shipped_demos_are_their_true_goals(name, tolerance_cm):
+    import pandas as pd
+
+    from lerobot_o2o.encoders.hindsight import hindsight_goals
+
+    files = sorted((DATASETS / name / "data").glob("*/*.parquet"))
+    table = pd.concat([pd.read_parquet(f) for f in files])
+    state = np.stack(table["observation.state"].to_numpy())
+    targets = hindsight_goals(state[:, :3], np.stack(table["next.reward"].to_numpy()), table["episode_index"])
+    true_goal = np.stack(table["observation.environment_state"].to_numpy())[:, 3:6]  # checked against only
+    assert not np.isnan(targets).any()  # every demo succeeds
+    assert np.linalg.norm(targets[:, :3] - true_goal, axis=1).max() < tolerance_cm / 100
+
+
+def test_the_hindsight_head_learns_from_the_labelled_frames_and_ignores_the_rest(frames):
+    stacked = frames.stacked(CAMERAS)
+    brightness = stacked.float().mean(dim=(2, 3)).reshape(len(stacked), 3, 3).mean(-1) / 255.0 - 0.5
+    target = 1.3 + 0.05 * brightness
+    target[::3] = float("nan")  # the frames of episodes that never succeed
+    config = tiny_config(hindsight_goal_weight=10.0, updates=60)
+    result = pretrain(config, stacked, log_every=20, progress=False, hindsight_goal=target)
+    mse = [row["hindsight_goal_mse"] for row in result.history]
+    assert all(math.isfinite(m) for m in mse) and mse[-1] < 0.5 * mse[0]
+    with pytest.raises(ValueError, match="no frame of the dataset has a hindsight_goal label"):
+        pretrain(config, stacked, progress=False, hindsight_goal=torch.full_like(target, float("nan")))
 
 
 def test_a_constant_environment_state_column_is_a_zero_target_not_noise():
@@ -429,7 +478,11 @@ def test_cli_pretrains_and_writes_the_output_folder(dataset_root, tmp_path, caps
 
 @pytest.mark.parametrize(
     ("name", "card"),
-    [("action", "predicted each frame's recorded action"), ("environment_state", "auxiliary, **sim only**")],
+    [
+        ("action", "predicted each frame's recorded action"),
+        ("environment_state", "auxiliary, **sim only**"),
+        ("hindsight_goal", "predicted each frame's hindsight goal"),
+    ],
 )
 def test_cli_feeds_the_datasets_columns_to_the_auxiliaries(dataset_root, tmp_path, name, card):
     out = tmp_path / "encoder"

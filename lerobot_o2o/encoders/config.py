@@ -86,6 +86,13 @@ class CurlConfig:
     # give zero targets, so the loss is on what moves: the gripper, the block and the goal marker, whose
     # positions CURL's crop invariance alone does not ask for. Uses the recorded frames only. 0: plain CURL.
     reconstruction_weight: float = 0.0
+    # Weight of a label-free auxiliary beside InfoNCE: a linear head predicts each frame's hindsight goal, the
+    # gripper's mean position over the frames at which its episode's reward said success, and that goal minus
+    # the frame's gripper (encoders/hindsight.py; standardised; MSE over the frames of episodes that succeed).
+    # It needs only proprioception and reward, which a robot has, and asks the features for where the goal is
+    # (in the shipped demos within 0.3 cm of the true goal in Reach, 0.8 cm in PickAndPlace, 6 cm in Push,
+    # where the gripper ends behind the block). 0: plain CURL.
+    hindsight_goal_weight: float = 0.0
     seed: int = 0  # seeds the initial weights, the batch sampling and the crops
 
     def __post_init__(self):
@@ -120,7 +127,12 @@ class CurlConfig:
                 f"reconstruction_weight={self.reconstruction_weight} reconstructs the global view, which "
                 f"cameras={self.cameras} lacks: add 'global' or use reconstruction_weight=0"
             )
-        for name in ("action_weight", "environment_state_weight", "reconstruction_weight"):
+        for name in (
+            "action_weight",
+            "environment_state_weight",
+            "reconstruction_weight",
+            "hindsight_goal_weight",
+        ):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 0 (0: plain CURL)")
         if not 0.0 <= self.key_encoder_tau <= 1.0:

@@ -84,12 +84,14 @@ def pretrain(
     on_log: Callable[[int, CurlModel], None] | None = None,
     actions: torch.Tensor | None = None,
     environment_state: torch.Tensor | None = None,
+    hindsight_goal: torch.Tensor | None = None,
 ) -> PretrainResult:
     """Train a :class:`CurlModel` on ``frames`` = uint8 ``(N, 3V, image_size, image_size)`` (stacked views).
 
     ``actions`` ``(N, A)``: each frame's recorded action, for the auxiliary head of ``config.action_weight``;
-    ``environment_state`` ``(N, S)``: each frame's simulator state, for ``config.environment_state_weight``
-    (each required when its weight is > 0, unused otherwise).
+    ``environment_state`` ``(N, S)``: each frame's simulator state, for ``config.environment_state_weight``;
+    ``hindsight_goal`` ``(N, D)``: each frame's hindsight goal (encoders/hindsight.py; NaN rows: no label), for
+    ``config.hindsight_goal_weight`` (each required when its weight is > 0, unused otherwise).
 
     ``on_log(update, model)`` is called after each log (e.g. to probe the encoder along the way); the model is
     in train mode and must be left unchanged.
@@ -119,6 +121,7 @@ def pretrain(
         "action": actions,
         "environment_state": environment_state,
         "reconstruction": global_view_targets(frames, config) if config.reconstruction_weight else None,
+        "hindsight_goal": hindsight_goal,
     }
     auxiliaries = [
         aux
@@ -145,8 +148,8 @@ def pretrain(
             key = random_crop(batch, config.crop_size, generator, config.max_shift)
             z_query = model.query_encoder(query)
             loss, accuracy = model.contrastive_loss(z_query, key)
-            for aux in auxiliaries:  # config.action_weight, environment_state_weight, reconstruction_weight
-                mse = F.mse_loss(aux.head(z_query), aux.targets[index])
+            for aux in auxiliaries:  # config.<name>_weight of each name in _AUXILIARY_TARGETS
+                mse = aux.loss(z_query, index)
                 window_aux[aux.metric] += mse.item()
                 loss = loss + aux.weight * mse
             optimizer.zero_grad(set_to_none=True)
@@ -193,11 +196,22 @@ class _Auxiliary:
     metric: str  # the history column of its MSE, e.g. "action_mse"
     weight: float
     head: nn.Linear
-    targets: torch.Tensor  # (N, D) float32, standardised when asked
+    targets: torch.Tensor  # (N, D) float32, standardised when asked; 0 where unlabelled
+    labelled: torch.Tensor | None = None  # (N,) bool: the frames that have a target; None: all of them
 
     def to(self, device: torch.device) -> None:
         self.head = self.head.to(device)
         self.targets = self.targets.to(device)
+        if self.labelled is not None:
+            self.labelled = self.labelled.to(device)
+
+    def loss(self, features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """The MSE of the head on the batch ``features`` of frames ``index``, over its labelled frames only."""
+        if self.labelled is None:
+            return F.mse_loss(self.head(features), self.targets[index])
+        squared = (self.head(features) - self.targets[index]).pow(2).mean(1)
+        weight = self.labelled[index].float()
+        return (squared * weight).sum() / weight.sum().clamp_min(1.0)  # 0 in a batch without a label
 
 
 # Each auxiliary's name (its weight is ``config.<name>_weight``) -> (the dataset column it regresses, whether
@@ -206,6 +220,7 @@ _AUXILIARY_TARGETS = {
     "action": ("action", False),
     "environment_state": ("observation.environment_state", True),
     "reconstruction": ("the global view", True),
+    "hindsight_goal": ("observation.state' and 'next.reward", True),
 }
 
 
@@ -228,7 +243,7 @@ def _auxiliary(
 
     Standardised targets are each column's z-score, the std floored at 1e-2 (1 cm for positions, 1% of a
     pixel's range), so a constant column, e.g. Reach's absent block or the static table, is a zero target
-    rather than noise blown up.
+    rather than noise blown up. Rows of NaN are unlabelled frames: the statistics and the loss skip them.
     """
     weight = getattr(config, f"{name}_weight")
     column, standardise = _AUXILIARY_TARGETS[name]
@@ -244,12 +259,24 @@ def _auxiliary(
         raise ValueError(
             f"expected {name} shaped ({num_frames}, D), one per frame, found {tuple(targets.shape)}"
         )
+    labelled = None
+    if targets.isnan().any():
+        labelled = ~targets.isnan().any(1)
+        if not labelled.any():
+            raise ConfigError(
+                f"{name}_weight={weight}: no frame of the dataset has a {name} label (no episode succeeds): "
+                f"add episodes that reach the goal, or use --curl.{name}_weight=0"
+            )
+        targets = targets.nan_to_num(0.0)
+    rows = targets if labelled is None else targets[labelled]
     if standardise:
-        targets = (targets - targets.mean(0)) / targets.std(0).clamp_min(1e-2)
+        targets = (targets - rows.mean(0)) / rows.std(0).clamp_min(1e-2)
+        if labelled is not None:
+            targets[~labelled] = 0.0
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed + 1)
         head = nn.Linear(config.feature_dim, targets.shape[1])
-    return _Auxiliary(f"{name}_mse", weight, head, targets)
+    return _Auxiliary(f"{name}_mse", weight, head, targets, labelled)
 
 
 def write_output(
@@ -316,6 +343,13 @@ def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
             "- auxiliary, label-free: a linear head reconstructed each frame's global view at half resolution "
             f"(each pixel z-scored; MSE, weight {cfg.reconstruction_weight}; final MSE "
             f"{final['reconstruction_mse']:.4f})\n"
+        )
+    if "hindsight_goal_mse" in final:
+        auxiliary += (
+            "- auxiliary, label-free: a linear head predicted each frame's hindsight goal, the gripper's mean "
+            "position at its episode's successes (from observation.state and next.reward), and that goal minus "
+            f"the gripper (standardised; MSE, weight {cfg.hindsight_goal_weight}; final MSE "
+            f"{final['hindsight_goal_mse']:.4f})\n"
         )
     if "environment_state_mse" in final:
         auxiliary += (

@@ -73,6 +73,7 @@ def run(cfg: PretrainConfig) -> Path:
 
     from lerobot_o2o.data.load import dataset_camera_rig, open_dataset
     from lerobot_o2o.encoders.dataset import load_frames
+    from lerobot_o2o.encoders.hindsight import hindsight_goals
     from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
 
     check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything
@@ -81,6 +82,11 @@ def run(cfg: PretrainConfig) -> Path:
     frames = load_frames(dataset, cfg.curl.cameras, cfg.curl.image_size)
     actions = None if frames.action is None else torch.from_numpy(frames.action)
     env_state = None if frames.environment_state is None else torch.from_numpy(frames.environment_state)
+    hindsight = None
+    if frames.state is not None and frames.reward is not None:
+        hindsight = torch.from_numpy(
+            hindsight_goals(frames.state[:, :3], frames.reward, frames.episode_index)
+        )
     result = pretrain(
         cfg.curl,
         frames.stacked(cfg.curl.cameras),
@@ -88,6 +94,7 @@ def run(cfg: PretrainConfig) -> Path:
         device=cfg.device,
         actions=actions,
         environment_state=env_state,
+        hindsight_goal=hindsight,
     )
     data = {
         "source": frames.source,
