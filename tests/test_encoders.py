@@ -57,6 +57,9 @@ def write_dataset(root, cameras=CAMERAS, episodes=2, frames=12, size=SIZE):
             frame["observation.state"] = rng.standard_normal(10).astype(np.float32)
             frame["observation.environment_state"] = rng.standard_normal(6).astype(np.float32)
             frame["action"] = np.zeros(4, dtype=np.float32)
+            frame["action"][3] = -float(t >= frames // 2 - 1)  # a close that holds a block from halfway
+            if t >= frames // 2:
+                frame["observation.state"][3:5] = 0.024
             frame["next.reward"] = np.array(
                 [-float(t < frames // 2)], dtype=np.float32
             )  # success from halfway
@@ -255,6 +258,46 @@ def test_hindsight_goals_of_the_shipped_demos_are_their_true_goals(name, toleran
     true_goal = np.stack(table["observation.environment_state"].to_numpy())[:, 3:6]  # checked against only
     assert not np.isnan(targets).any()  # every demo succeeds
     assert np.linalg.norm(targets[:, :3] - true_goal, axis=1).max() < tolerance_cm / 100
+
+
+def test_hindsight_blocks_follow_the_grasp_and_stop_when_the_fingers_let_go():
+    from lerobot_o2o.encoders.hindsight import hindsight_blocks
+
+    gripper = np.arange(21, dtype=np.float32).reshape(7, 3)
+    # Summed opening per frame: open, closing, squeezing the block at 0.048 twice, then released (open again).
+    opening = np.array([0.1, 0.1, 0.07, 0.048, 0.048, 0.09, 0.1])
+    fingers = np.stack([opening / 2, opening / 2], axis=1)
+    action = np.zeros((7, 4), np.float32)
+    action[1:4, 3] = -1.0  # close from frame 1 (so frames 2-4 follow a close), open again from frame 4
+    targets = hindsight_blocks(gripper, fingers, action, np.zeros(7))
+    # The grasp is frame 4 (the opening stopped at frame 3 -> 4); the close began at frame 1: the block rests
+    # under the gripper's position there until the grasp, then moves with it while the fingers hold it.
+    np.testing.assert_allclose(targets[:4, :3], np.tile(gripper[1], (4, 1)))
+    np.testing.assert_allclose(targets[4, :3], gripper[4])
+    np.testing.assert_allclose(targets[:5, 3:], targets[:5, :3] - gripper[:5])
+    assert np.isnan(targets[5:]).all()
+    never_closed = hindsight_blocks(gripper, fingers, np.zeros((7, 4)), np.zeros(7))
+    assert np.isnan(never_closed).all()
+
+
+def test_hindsight_blocks_of_the_shipped_demos_are_their_true_blocks():
+    import pandas as pd
+
+    from lerobot_o2o.encoders.hindsight import hindsight_blocks
+
+    def labels(name):
+        files = sorted((DATASETS / name / "data").glob("*/*.parquet"))
+        table = pd.concat([pd.read_parquet(f) for f in files])
+        state = np.stack(table["observation.state"].to_numpy())
+        action = np.stack(table["action"].to_numpy())
+        block = np.stack(table["observation.environment_state"].to_numpy())[:, :3]  # checked against only
+        return hindsight_blocks(state[:, :3], state[:, 3:5], action, table["episode_index"]), block
+
+    targets, block = labels("pick_and_place_expert")
+    labelled = ~np.isnan(targets).any(1)
+    assert labelled.mean() > 0.9
+    assert np.linalg.norm(targets[labelled, :3] - block[labelled], axis=1).mean() < 0.01
+    assert np.isnan(labels("push_expert")[0]).all()  # pushing never grasps
 
 
 def test_the_hindsight_head_learns_from_the_labelled_frames_and_ignores_the_rest(frames):
@@ -482,6 +525,7 @@ def test_cli_pretrains_and_writes_the_output_folder(dataset_root, tmp_path, caps
         ("action", "predicted each frame's recorded action"),
         ("environment_state", "auxiliary, **sim only**"),
         ("hindsight_goal", "predicted each frame's hindsight goal"),
+        ("hindsight_block", "where the gripper's grasp puts the block"),
     ],
 )
 def test_cli_feeds_the_datasets_columns_to_the_auxiliaries(dataset_root, tmp_path, name, card):

@@ -93,6 +93,11 @@ class CurlConfig:
     # (in the shipped demos within 0.3 cm of the true goal in Reach, 0.8 cm in PickAndPlace, 6 cm in Push,
     # where the gripper ends behind the block). 0: plain CURL.
     hindsight_goal_weight: float = 0.0
+    # Weight of the same kind of label-free auxiliary for the block: the head predicts where the gripper's
+    # grasp says the block is (where the close that held it was commanded, then the gripper while it holds it;
+    # encoders/hindsight.py) and that minus the gripper, over the frames of episodes with a grasp (in the
+    # shipped PickAndPlace demos within 0.6 cm of the true block on average). Push has no grasp. 0: off.
+    hindsight_block_weight: float = 0.0
     seed: int = 0  # seeds the initial weights, the batch sampling and the crops
 
     def __post_init__(self):
@@ -132,6 +137,7 @@ class CurlConfig:
             "environment_state_weight",
             "reconstruction_weight",
             "hindsight_goal_weight",
+            "hindsight_block_weight",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 0 (0: plain CURL)")

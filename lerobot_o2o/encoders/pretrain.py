@@ -85,13 +85,15 @@ def pretrain(
     actions: torch.Tensor | None = None,
     environment_state: torch.Tensor | None = None,
     hindsight_goal: torch.Tensor | None = None,
+    hindsight_block: torch.Tensor | None = None,
 ) -> PretrainResult:
     """Train a :class:`CurlModel` on ``frames`` = uint8 ``(N, 3V, image_size, image_size)`` (stacked views).
 
     ``actions`` ``(N, A)``: each frame's recorded action, for the auxiliary head of ``config.action_weight``;
     ``environment_state`` ``(N, S)``: each frame's simulator state, for ``config.environment_state_weight``;
-    ``hindsight_goal`` ``(N, D)``: each frame's hindsight goal (encoders/hindsight.py; NaN rows: no label), for
-    ``config.hindsight_goal_weight`` (each required when its weight is > 0, unused otherwise).
+    ``hindsight_goal`` / ``hindsight_block`` ``(N, D)``: each frame's hindsight goal / block (encoders/
+    hindsight.py; NaN rows: no label), for ``config.hindsight_goal_weight`` / ``hindsight_block_weight`` (each
+    required when its weight is > 0, unused otherwise).
 
     ``on_log(update, model)`` is called after each log (e.g. to probe the encoder along the way); the model is
     in train mode and must be left unchanged.
@@ -122,6 +124,7 @@ def pretrain(
         "environment_state": environment_state,
         "reconstruction": global_view_targets(frames, config) if config.reconstruction_weight else None,
         "hindsight_goal": hindsight_goal,
+        "hindsight_block": hindsight_block,
     }
     auxiliaries = [
         aux
@@ -221,7 +224,12 @@ _AUXILIARY_TARGETS = {
     "environment_state": ("observation.environment_state", True),
     "reconstruction": ("the global view", True),
     "hindsight_goal": ("observation.state' and 'next.reward", True),
+    "hindsight_block": ("observation.state' and 'action", True),
 }
+
+
+# Why a hindsight auxiliary can find no label at all.
+_NO_LABEL = {"hindsight_goal": "no episode succeeds", "hindsight_block": "no episode grasps the block"}
 
 
 def global_view_targets(frames: torch.Tensor, config: CurlConfig) -> torch.Tensor:
@@ -264,8 +272,8 @@ def _auxiliary(
         labelled = ~targets.isnan().any(1)
         if not labelled.any():
             raise ConfigError(
-                f"{name}_weight={weight}: no frame of the dataset has a {name} label (no episode succeeds): "
-                f"add episodes that reach the goal, or use --curl.{name}_weight=0"
+                f"{name}_weight={weight}: no frame of the dataset has a {name} label ({_NO_LABEL[name]}): "
+                f"record episodes that do, or use --curl.{name}_weight=0"
             )
         targets = targets.nan_to_num(0.0)
     rows = targets if labelled is None else targets[labelled]
@@ -350,6 +358,12 @@ def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
             "position at its episode's successes (from observation.state and next.reward), and that goal minus "
             f"the gripper (standardised; MSE, weight {cfg.hindsight_goal_weight}; final MSE "
             f"{final['hindsight_goal_mse']:.4f})\n"
+        )
+    if "hindsight_block_mse" in final:
+        auxiliary += (
+            "- auxiliary, label-free: a linear head predicted where the gripper's grasp puts the block at each "
+            "frame (from observation.state and action), and that minus the gripper (standardised; MSE, weight "
+            f"{cfg.hindsight_block_weight}; final MSE {final['hindsight_block_mse']:.4f})\n"
         )
     if "environment_state_mse" in final:
         auxiliary += (

@@ -73,7 +73,7 @@ def run(cfg: PretrainConfig) -> Path:
 
     from lerobot_o2o.data.load import dataset_camera_rig, open_dataset
     from lerobot_o2o.encoders.dataset import load_frames
-    from lerobot_o2o.encoders.hindsight import hindsight_goals
+    from lerobot_o2o.encoders.hindsight import hindsight_blocks, hindsight_goals
     from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
 
     check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything
@@ -82,11 +82,12 @@ def run(cfg: PretrainConfig) -> Path:
     frames = load_frames(dataset, cfg.curl.cameras, cfg.curl.image_size)
     actions = None if frames.action is None else torch.from_numpy(frames.action)
     env_state = None if frames.environment_state is None else torch.from_numpy(frames.environment_state)
-    hindsight = None
+    goals = blocks = None  # label-free position targets, from proprioception, actions and reward
     if frames.state is not None and frames.reward is not None:
-        hindsight = torch.from_numpy(
-            hindsight_goals(frames.state[:, :3], frames.reward, frames.episode_index)
-        )
+        goals = torch.from_numpy(hindsight_goals(frames.state[:, :3], frames.reward, frames.episode_index))
+    if frames.state is not None and frames.action is not None:
+        gripper, fingers = frames.state[:, :3], frames.state[:, 3:5]
+        blocks = torch.from_numpy(hindsight_blocks(gripper, fingers, frames.action, frames.episode_index))
     result = pretrain(
         cfg.curl,
         frames.stacked(cfg.curl.cameras),
@@ -94,7 +95,8 @@ def run(cfg: PretrainConfig) -> Path:
         device=cfg.device,
         actions=actions,
         environment_state=env_state,
-        hindsight_goal=hindsight,
+        hindsight_goal=goals,
+        hindsight_block=blocks,
     )
     data = {
         "source": frames.source,
