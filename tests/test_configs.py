@@ -48,3 +48,15 @@ def test_the_training_configs_are_the_benchmark_cells(task):
         cell = compose(task, method, obs)
         differs = {k for k in set(shipped) | set(cell) if shipped.get(k) != cell.get(k)}
         assert differs <= {"output_dir", "online_steps"}, (name, differs)
+
+
+def test_the_label_free_pixel_recipe_is_its_benchmark_cell():
+    # configs/o2o/reach_hindsight.json: Reach from pixels on frozen features pretrained with hindsight goals
+    import json
+
+    from lerobot_o2o.bench.cells import compose
+
+    shipped = json.loads((CONFIGS / "o2o" / "reach_hindsight.json").read_text())
+    cell = compose("reach", "o2o_demo_rl_frozen_64px_hindsight", "pixels")
+    assert {k for k in set(shipped) | set(cell) if shipped.get(k) != cell.get(k)} == {"output_dir"}
+    assert shipped["policy"]["finetune_encoder"] is False

@@ -216,14 +216,16 @@ def handover_lines(cells: list[Cell]) -> list[str]:
     ]
 
 
-# The shipped recipe (configs/o2o/<task>_state.json) and the paper's method, for the README's headline.
+# The shipped recipe (configs/o2o/<task>_state.json), the label-free pixel recipe
+# (configs/o2o/reach_hindsight.json) and the paper's method, for the README's headline.
 RECIPE = "o2o_demo_rl"
-HEADLINE = ((RECIPE, "state"), ("o2o", "state"), ("o2o", "pixels"))
+PIXEL_RECIPE = "o2o_demo_rl_frozen_64px_hindsight"
+HEADLINE = ((RECIPE, "state"), (PIXEL_RECIPE, "pixels"), ("o2o", "state"), ("o2o", "pixels"))
 
 
 def headline_markdown(cells: list[Cell]) -> str:
-    """The README's table: per task, the shipped recipe and the paper's method (state and pixels) beside the
-    paper's own numbers: seeds, end of offline, steps to 90%, final success."""
+    """The README's table: per task, the shipped recipes (state; Reach: pixels) and the paper's method (state
+    and pixels) beside the paper's own numbers: seeds, end of offline, steps to 90%, final success."""
     lines = [
         "| task | method | obs | seeds | end of offline | steps to 90% | final success | budget |",
         "|---|---|---|---|---|---|---|---|",
