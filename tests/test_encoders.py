@@ -60,9 +60,8 @@ def write_dataset(root, cameras=CAMERAS, episodes=2, frames=12, size=SIZE):
             frame["action"][3] = -float(t >= frames // 2 - 1)  # a close that holds a block from halfway
             if t >= frames // 2:
                 frame["observation.state"][3:5] = 0.024
-            frame["next.reward"] = np.array(
-                [-float(t < frames // 2)], dtype=np.float32
-            )  # success from halfway
+            # success from halfway
+            frame["next.reward"] = np.array([-float(t < frames // 2)], dtype=np.float32)
             dataset.add_frame({**frame, "task": "test"})
         dataset.save_episode()
     dataset.finalize()
@@ -230,6 +229,13 @@ def test_an_auxiliary_head_learns_its_per_frame_target_and_needs_it(frames, name
 _ARG = {"action": "actions", "environment_state": "environment_state", "hindsight_goal": "hindsight_goal"}
 
 
+def _shipped_table(name: str):
+    """A shipped dataset's frame table (datasets/<name>/data), without decoding its images."""
+    import pandas as pd
+
+    return pd.concat([pd.read_parquet(f) for f in sorted((DATASETS / name / "data").glob("*/*.parquet"))])
+
+
 def test_hindsight_goals_label_each_episode_with_where_its_gripper_was_at_success():
     from lerobot_o2o.encoders.hindsight import hindsight_goals
 
@@ -247,12 +253,9 @@ def test_hindsight_goals_label_each_episode_with_where_its_gripper_was_at_succes
 
 @pytest.mark.parametrize(("name", "tolerance_cm"), [("reach_expert", 2.5), ("pick_and_place_expert", 1.5)])
 def test_hindsight_goals_of_the_shipped_demos_are_their_true_goals(name, tolerance_cm):
-    import pandas as pd
-
     from lerobot_o2o.encoders.hindsight import hindsight_goals
 
-    files = sorted((DATASETS / name / "data").glob("*/*.parquet"))
-    table = pd.concat([pd.read_parquet(f) for f in files])
+    table = _shipped_table(name)
     state = np.stack(table["observation.state"].to_numpy())
     targets = hindsight_goals(state[:, :3], np.stack(table["next.reward"].to_numpy()), table["episode_index"])
     true_goal = np.stack(table["observation.environment_state"].to_numpy())[:, 3:6]  # checked against only
@@ -281,13 +284,10 @@ def test_hindsight_blocks_follow_the_grasp_and_stop_when_the_fingers_let_go():
 
 
 def test_hindsight_blocks_of_the_shipped_demos_are_their_true_blocks():
-    import pandas as pd
-
     from lerobot_o2o.encoders.hindsight import hindsight_blocks
 
     def labels(name):
-        files = sorted((DATASETS / name / "data").glob("*/*.parquet"))
-        table = pd.concat([pd.read_parquet(f) for f in files])
+        table = _shipped_table(name)
         state = np.stack(table["observation.state"].to_numpy())
         action = np.stack(table["action"].to_numpy())
         block = np.stack(table["observation.environment_state"].to_numpy())[:, :3]  # checked against only

@@ -28,9 +28,7 @@ class Frames:
     environment_state: np.ndarray | None  # (N, 6 or 15) block xyz, goal xyz (...), if present
     source: str  # where they came from (for cards and logs)
     action: np.ndarray | None = None  # (N, A) the recorded action at each frame, if present
-    reward: np.ndarray | None = (
-        None  # (N, 1) next.reward: the reward on arriving at the next frame, if present
-    )
+    reward: np.ndarray | None = None  # (N, 1) next.reward, the reward on arriving at the next frame
 
     def __len__(self) -> int:
         return len(self.episode_index)

@@ -275,12 +275,11 @@ def _auxiliary(
                 f"{name}_weight={weight}: no frame of the dataset has a {name} label ({_NO_LABEL[name]}): "
                 f"record episodes that do, or use --curl.{name}_weight=0"
             )
-        targets = targets.nan_to_num(0.0)
     rows = targets if labelled is None else targets[labelled]
     if standardise:
         targets = (targets - rows.mean(0)) / rows.std(0).clamp_min(1e-2)
-        if labelled is not None:
-            targets[~labelled] = 0.0
+    if labelled is not None:
+        targets = torch.where(labelled[:, None], targets, 0.0)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed + 1)
         head = nn.Linear(config.feature_dim, targets.shape[1])

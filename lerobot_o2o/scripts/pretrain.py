@@ -83,9 +83,9 @@ def run(cfg: PretrainConfig) -> Path:
     actions = None if frames.action is None else torch.from_numpy(frames.action)
     env_state = None if frames.environment_state is None else torch.from_numpy(frames.environment_state)
     goals = blocks = None  # label-free position targets, from proprioception, actions and reward
-    if frames.state is not None and frames.reward is not None:
+    if cfg.curl.hindsight_goal_weight and frames.state is not None and frames.reward is not None:
         goals = torch.from_numpy(hindsight_goals(frames.state[:, :3], frames.reward, frames.episode_index))
-    if frames.state is not None and frames.action is not None:
+    if cfg.curl.hindsight_block_weight and frames.state is not None and frames.action is not None:
         gripper, fingers = frames.state[:, :3], frames.state[:, 3:5]
         blocks = torch.from_numpy(hindsight_blocks(gripper, fingers, frames.action, frames.episode_index))
     result = pretrain(
