@@ -36,7 +36,7 @@ def main() -> None:
 
     import lerobot_policy_o2o  # noqa: F401
     from lerobot_o2o.policies import policy_class
-    from lerobot_o2o.rl.evaluate import evaluate, make_policy_env, run_lerobot_eval
+    from lerobot_o2o.rl.evaluate import evaluate, lerobot_env_args, make_policy_env, run_lerobot_eval
     from lerobot_o2o.rl.observations import Featurizer
     from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 
@@ -56,7 +56,7 @@ def main() -> None:
     )
     for env in envs:
         env.close()
-    obs_flags = ("--env.obs_type=state",) if not policy.config.uses_pixels else ()
+    obs_flags = lerobot_env_args(json.loads((policy_dir / "config.json").read_text()))
     with tempfile.TemporaryDirectory() as tmp:
         lerobot = run_lerobot_eval(policy_dir, task, Path(tmp), args.lerobot_episodes, eval_seed, obs_flags)
     evaluation = {

@@ -75,6 +75,7 @@ def test_aggregate_writes_the_table_with_paper_numbers_and_renders_every_figure(
     write_cell(tmp_path, "reach", "bc_td3", 0, [0.3, 0.0, 0.0, 0.0, 0.0])
     write_cell(tmp_path, "pick_and_place", "o2o", 0, [0.0, 0.1, 0.2, 0.3, 0.4])
     write_cell(tmp_path, "pick_and_place", "o2o_no_gsi", 0, [0.0, 0.0, 0.1, 0.1, 0.2])
+    write_cell(tmp_path, "pick_and_place", "o2o_demo_rl_frozen_64px_hindsight", 0, [0.1, 0.2, 0.3, 0.3, 0.4])
     written = aggregate(tmp_path)
     table = (tmp_path / "table.md").read_text()
     o2o_row = next(line for line in table.splitlines() if line.startswith("| O2O with GSI | pixels"))
@@ -87,7 +88,9 @@ def test_aggregate_writes_the_table_with_paper_numbers_and_renders_every_figure(
         "ablation_reach.png",
         "curves_pick_and_place.png",
         "curves_reach.png",
+        "experiments_pick_and_place.png",
         "gsi_pick_and_place.png",
+        "gsi_pick_and_place_recipe.png",
     ]
     assert all(p.stat().st_size > 5000 for p in written["figures"])
     cells = json.loads((tmp_path / "cells.json").read_text())

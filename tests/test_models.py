@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_o2o.rl.evaluate import run_lerobot_eval
+from lerobot_o2o.rl.evaluate import lerobot_env_args, run_lerobot_eval
 
 MODELS = sorted(p for p in (Path(__file__).resolve().parents[1] / "models").glob("*/") if p.is_dir())
 TASKS = ("reach", "push", "pick_and_place")
@@ -27,8 +27,8 @@ def test_a_shipped_policy_runs_in_lerobot_eval_and_succeeds(model, tmp_path):
     )
     assert shipped["trainer_eval"]["success"] >= 0.9 and shipped["trainer_eval"]["episodes"] >= 100
     task = json.loads((model / "train_config.json").read_text())["task"]
-    obs = ("--env.obs_type=state",) if config.get("encoder_path") is None else ()
-    overall = run_lerobot_eval(model, task, tmp_path, episodes=3, seed=100_000, extra_args=obs)
+    flags = lerobot_env_args(config)
+    overall = run_lerobot_eval(model, task, tmp_path, episodes=3, seed=100_000, extra_args=flags)
     assert overall["n_episodes"] == 3 and overall["pc_success"] >= 66  # 2 of 3 at least (99% on 100)
 
 
@@ -55,10 +55,38 @@ def test_the_readmes_python_example_runs_a_shipped_policy():
 def test_a_shipped_policy_was_trained_with_the_shipped_recipe_and_its_card_says_so(model):
     trained = json.loads((model / "train_config.json").read_text())
     configs = Path(__file__).resolve().parents[1] / "configs" / "o2o"
-    recipe = json.loads((configs / f"{trained['task']}_state.json").read_text())
+    pixels = trained["policy"].get("encoder_path") is not None  # the label-free pixel recipe
+    recipe = json.loads(
+        (configs / f"{trained['task']}_{'hindsight' if pixels else 'state'}.json").read_text()
+    )
     differs = {
         k for k, v in recipe["policy"].items() if k != "device" and trained["policy"].get(k) != v
     }  # ("auto" resolves to the run's device)
     assert not differs, differs
     card = (model / "README.md").read_text()
-    assert "a pure-BC actor beside the RL actor (IBRL)" in card and "hindsight goals (HER)" in card
+    assert "(IBRL)" in card
+    assert ("hindsight goals (HER)" in card) != pixels  # HER needs the goal as a vector
+
+
+def test_lerobot_eval_flags_give_each_policy_the_inputs_it_was_trained_on():
+    root = Path(__file__).resolve().parents[1]
+    state = json.loads((root / "models" / "pick_and_place_state" / "config.json").read_text())
+    assert lerobot_env_args(state) == ("--env.obs_type=state",)
+    pixels = json.loads((root / "models" / "reach_pixels" / "config.json").read_text())
+    assert lerobot_env_args(pixels) == (
+        "--env.obs_type=pixels_agent_pos",
+        "--env.cameras=[global,wrist,goal]",
+        "--env.image_size=64",
+        "--env.camera_rig=workspace",
+    )
+    # the goal as a command: two views without a goal marker, and the goal columns of the true state
+    run = root / "benchmarks/results/pick_and_place/o2o_demo_rl_goal_vector_64px/seed0/train_config.json"
+    command = json.loads(run.read_text())["policy"]
+    assert lerobot_env_args(command) == (
+        "--env.obs_type=pixels_agent_pos_env_state",
+        "--env.cameras=[global,wrist]",
+        "--env.image_size=64",
+        "--env.camera_rig=workspace_unmarked",
+    )
+    card = (root / "models" / "reach_pixels" / "README.md").read_text()
+    assert "'--env.cameras=[global,wrist,goal]' --env.image_size=64" in card  # quoted for the shell

@@ -55,6 +55,13 @@ METHOD_ORDER = (
 )
 ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o_paper", "o2o_warmup", "o2o")
 GSI_FIGURE = ("o2o", "o2o_no_gsi", "o2o_nonexpert", "o2o_nonexpert_no_gsi")
+# The same figure for the label-free pixel recipe (the goal seen only through the cameras, so no HER).
+GSI_RECIPE_FIGURE = (
+    "o2o_demo_rl_frozen_64px_hindsight_expert",
+    "o2o_demo_rl_frozen_64px_hindsight_expert_no_gsi",
+    "o2o_demo_rl_frozen_64px_hindsight",
+    "o2o_demo_rl_frozen_64px_hindsight_no_gsi",
+)
 
 
 @dataclass
@@ -451,6 +458,16 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
         ax.set_title("PickAndPlace (pixels): GSI x expert / non-expert encoder", fontsize=9)
         fig.tight_layout()
         written.append(_save(fig, out / "gsi_pick_and_place.png"))
+
+    recipe = [c for c in all_cells if c.task == "pick_and_place" and c.cell in GSI_RECIPE_FIGURE]
+    if recipe:
+        fig, ax = plt.subplots(figsize=(6.5, 4))
+        _plot_cells(ax, sorted(recipe, key=lambda c: GSI_RECIPE_FIGURE.index(c.cell)))
+        ax.set_title(
+            "PickAndPlace (pixels), the label-free recipe: GSI x expert / non-expert encoder", fontsize=9
+        )
+        fig.tight_layout()
+        written.append(_save(fig, out / "gsi_pick_and_place_recipe.png"))
     return written
 
 

@@ -3,7 +3,10 @@ scored, and how to evaluate it — what a reader of ``models/`` or the Hub sees 
 
 from __future__ import annotations
 
+import shlex
 from typing import Any
+
+from lerobot_o2o.rl.evaluate import lerobot_env_args
 
 STAGES_HELP = "the share of evaluation episodes that reached each stage at some step; docs/method.md"
 
@@ -19,9 +22,8 @@ def model_card(
     last = rows[-1] if rows else {}
     offline = next((r for r in rows if r["env_step"] == 0), None)
     stages = {k.removeprefix("stage_"): v for k, v in last.items() if k.startswith("stage_")}
-    env_flags = f"--env.type=o2o_fetch --env.task={task}" + (
-        " --env.obs_type=state" if obs == "state" else ""
-    )
+    flags = ("--env.type=o2o_fetch", f"--env.task={task}", *lerobot_env_args(policy))
+    env_flags = " ".join(shlex.quote(flag) for flag in flags)  # the camera list's brackets are a shell glob
     margin = policy.get("best_of_actors_margin")
     ibrl = (
         "a pure-BC actor beside the RL actor (IBRL)"
