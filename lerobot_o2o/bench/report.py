@@ -56,12 +56,12 @@ METHOD_ORDER = (
 ABLATION = ("td3", "bc_td3", "td3bc_td3", "o2o_paper", "o2o_warmup", "o2o")
 GSI_FIGURE = ("o2o", "o2o_no_gsi", "o2o_nonexpert", "o2o_nonexpert_no_gsi")
 # The same figure for the label-free pixel recipe (the goal seen only through the cameras, so no HER).
-GSI_RECIPE_FIGURE = (
-    "o2o_demo_rl_frozen_64px_hindsight_expert",
-    "o2o_demo_rl_frozen_64px_hindsight_expert_no_gsi",
-    "o2o_demo_rl_frozen_64px_hindsight",
-    "o2o_demo_rl_frozen_64px_hindsight_no_gsi",
-)
+GSI_RECIPE_FIGURE = {
+    "o2o_demo_rl_frozen_64px_hindsight_expert": "expert encoder, with GSI",
+    "o2o_demo_rl_frozen_64px_hindsight_expert_no_gsi": "expert encoder, without GSI",
+    "o2o_demo_rl_frozen_64px_hindsight": "non-expert encoder, with GSI",
+    "o2o_demo_rl_frozen_64px_hindsight_no_gsi": "non-expert encoder, without GSI",
+}
 
 
 @dataclass
@@ -353,13 +353,15 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
     ]
 
 
-def success_curve(cell: Cell) -> tuple[list[int], list[float], list[float], list[float]]:
-    """Mean, min and max over seeds per evaluated step, up to the cell's common budget (past it the mean
-    would switch to the seeds that were continued)."""
+def success_curve(
+    cell: Cell, key: str = "success"
+) -> tuple[list[int], list[float], list[float], list[float]]:
+    """Mean, min and max over seeds per evaluated step of ``key`` (success, or a ``stage_*`` column), up to
+    the cell's common budget (past it the mean would switch to the seeds that were continued)."""
     by_step: dict[int, list[float]] = defaultdict(list)
     for rows in cell.seed_rows().values():
         for r in rows:
-            by_step[int(r["env_step"])].append(100 * float(r["success"]))
+            by_step[int(r["env_step"])].append(100 * float(r.get(key, 0.0)))
     steps = sorted(by_step)
     mean = [sum(by_step[s]) / len(by_step[s]) for s in steps]
     return steps, mean, [min(by_step[s]) for s in steps], [max(by_step[s]) for s in steps]
@@ -369,15 +371,17 @@ def success_curve(cell: Cell) -> tuple[list[int], list[float], list[float], list
 _STYLES = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D"), ((0, (5, 1, 1, 1)), "v"), ((0, (1, 2)), "P")]
 
 
-def _plot_cells(ax, cells: list[Cell]) -> None:
+def _plot_cells(ax, cells: list[Cell], key: str = "success", labels: dict[str, str] | None = None) -> None:
     for i, cell in enumerate(cells):
-        steps, mean, low, high = success_curve(cell)
-        label = f"{method_label(cell.method, cell.obs)} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
+        steps, mean, low, high = success_curve(cell, key)
+        name = (labels or {}).get(cell.cell) or method_label(cell.method, cell.obs)
+        label = f"{name} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
         dash, marker = _STYLES[i % len(_STYLES)]
         (line,) = ax.plot(steps, mean, ls=dash, marker=marker, ms=3.5, mfc="none", lw=1.2, label=label)
         if len(cell.seeds) > 1:
             ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.15)
-    ax.set(xlabel="online env steps", ylabel="success % (final step)", ylim=(-5, 105))
+    ylabel = "success % (final step)" if key == "success" else f"episodes: {key.removeprefix('stage_')} (%)"
+    ax.set(xlabel="online env steps", ylabel=ylabel, ylim=(-5, 105))
     ax.grid(alpha=0.3)
     _legend(ax, len(cells))
 
@@ -461,11 +465,15 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
 
     recipe = [c for c in all_cells if c.task == "pick_and_place" and c.cell in GSI_RECIPE_FIGURE]
     if recipe:
-        fig, ax = plt.subplots(figsize=(6.5, 4))
-        _plot_cells(ax, sorted(recipe, key=lambda c: GSI_RECIPE_FIGURE.index(c.cell)))
-        ax.set_title(
-            "PickAndPlace (pixels), the label-free recipe: GSI x expert / non-expert encoder", fontsize=9
+        recipe.sort(key=lambda c: list(GSI_RECIPE_FIGURE).index(c.cell))
+        fig, axes = _panels(plt, 2)  # success, and the stage the runs were still climbing: the grasp
+        for ax, key in zip(axes, ("success", "stage_grasped"), strict=True):
+            _plot_cells(ax, recipe, key, GSI_RECIPE_FIGURE)
+        axes[0].set_title(
+            "PickAndPlace (pixels, the goal through the cameras), label-free recipe: GSI x encoder data",
+            fontsize=9,
         )
+        axes[1].set_title("the same runs: episodes in which the block was grasped", fontsize=9)
         fig.tight_layout()
         written.append(_save(fig, out / "gsi_pick_and_place_recipe.png"))
     return written
