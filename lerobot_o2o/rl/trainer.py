@@ -19,6 +19,7 @@ one to a larger budget. The final policy is saved in LeRobot format under ``poli
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import json
 import logging
@@ -290,9 +291,7 @@ class Trainer:
         cls = policy_class(pcfg)
         stats = self.dataset.meta.stats
         self.policy = (
-            cls.from_pretrained(cfg.init_from, config=pcfg)
-            if cfg.init_from
-            else cls(pcfg, dataset_stats=stats)
+            _init_policy(cls, cfg.init_from, pcfg) if cfg.init_from else cls(pcfg, dataset_stats=stats)
         )
         self.policy.to(pcfg.device)
         self.preprocessor, self.postprocessor = make_pre_post_processors(pcfg, self.dataset.meta.stats)
@@ -657,6 +656,35 @@ class Trainer:
     def close(self) -> None:
         for env in (self.collector, *self.eval_envs):
             env.close()
+
+
+def _init_policy(cls: type, path: str, pcfg: PreTrainedConfig) -> Any:
+    """``--init_from``'s policy (a lerobot-train checkpoint's pretrained_model folder) under this run's
+    policy settings, or one line naming the settings that make its networks not fit."""
+    folder = Path(path)
+    if not (folder / "config.json").is_file():
+        raise InputNotFoundError(
+            f"--init_from={path}: no policy there (no config.json): give the pretrained_model folder of a "
+            "lerobot-train checkpoint, e.g. <its output_dir>/checkpoints/last/pretrained_model"
+        )
+    try:
+        return cls.from_pretrained(folder, config=pcfg)
+    except RuntimeError as error:
+        if "state_dict" not in str(error):
+            raise
+        saved = json.loads((folder / "config.json").read_text())
+        ours = json.loads(json.dumps(dataclasses.asdict(pcfg), default=str))
+        differ = [
+            f"{k}: {saved[k]} there, {ours[k]} here"
+            for k in sorted(saved.keys() & ours.keys())
+            if not isinstance(saved[k], dict) and saved[k] != ours[k]
+        ]
+        raise ConfigError(
+            f"--init_from={path}: its networks do not fit this run's policy settings "
+            f"({'; '.join(differ[:8]) or 'the input features'}{'; ...' if len(differ) > 8 else ''}): "
+            "train it with lerobot-train under the same --policy settings as this run, or give this run "
+            "the checkpoint's"
+        ) from None
 
 
 def _record_provenance(path: Path, env_step: int) -> None:
