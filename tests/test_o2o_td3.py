@@ -1061,3 +1061,71 @@ def test_evaluation_episodes_in_the_env_process_equal_those_in_this_one():
     assert len(seen) == len(local_seen) == 100  # two waves (3 + 2 episodes) of 50 steps
     for a, b in zip(seen, local_seen, strict=True):  # the same observations, step by step, episode by episode
         np.testing.assert_array_equal(a, b)
+
+
+def _rows_match(rows: list[dict], expected: list[dict]) -> None:
+    """Eval rows equal: every episode's outcome exactly, the float means within rounding (the eval process
+    acts on one torch thread, the run's may use two)."""
+    assert [r.keys() for r in rows] == [r.keys() for r in expected]
+    for row, other in zip(rows, expected, strict=True):
+        assert row["per_episode"] == other["per_episode"]
+        for key, value in row.items():
+            if isinstance(value, float):
+                assert value == pytest.approx(other[key], rel=1e-5, abs=1e-6), key
+            elif key != "per_episode":
+                assert value == other[key], key
+
+
+def test_background_evaluations_give_the_same_eval_log_and_a_resume_re_runs_the_one_after_its_checkpoint(
+    smoke_run, tmp_path, monkeypatch
+):
+    # evaluations in their own process while training goes on (auto from pixels; here from true state):
+    # killed after the checkpoint at env step 30, which precedes that step's evaluation (then in flight),
+    # and resumed: the resumed run evaluates step 30 with the checkpoint's weights, and the whole eval log
+    # equals the uninterrupted run's, which evaluated in this process
+    from lerobot_o2o.rl import checkpoint
+    from lerobot_o2o.rl import trainer as trainer_module
+
+    cfg = small_config(tmp_path / "run")
+    cfg.eval.background = True
+    real_update, calls = trainer_module.Trainer.update, {"n": 0}
+
+    def dying_update(self, t):
+        calls["n"] += 1
+        if calls["n"] == 20 + 45:
+            raise KeyboardInterrupt
+        return real_update(self, t)
+
+    monkeypatch.setattr(trainer_module.Trainer, "update", dying_update)
+    with pytest.raises(KeyboardInterrupt):
+        trainer_module.train(cfg)
+    ckpt = checkpoint.read(tmp_path / "run" / "checkpoint")
+    assert ckpt["env_steps"] == 30 and [r["env_step"] for r in ckpt["eval_rows"]] == [0]
+    monkeypatch.setattr(trainer_module.Trainer, "update", real_update)
+    cfg.resume = True
+    out = trainer_module.train(cfg)
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    uninterrupted = [json.loads(line) for line in (smoke_run / "eval.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in rows] == [0, 30, 60]
+    _rows_match(rows, uninterrupted)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["eval_background"] is True and summary["final_success"] == rows[-1]["success"]
+
+
+def test_a_failing_evaluation_process_says_what_failed():
+    import functools
+
+    from lerobot_o2o.rl.eval_process import EvalProcess
+    from lerobot_o2o.rl.evaluate import make_policy_env
+
+    policy = state_policy()
+    process = EvalProcess(functools.partial(make_policy_env, "reach", policy.config), 1, policy.config, None)
+    try:
+        process.submit("step 7", {"actor.0.weight": torch.zeros(3, 3)}, episodes=1, seed=0)
+        with pytest.raises(RuntimeError, match=r"(?s)failed at 'step 7'.*state_dict"):
+            process.wait()
+        process.submit("step 8", policy.state_dict(), episodes=1, seed=0)  # and it still serves the next
+        tag, result, _ = process.wait()
+        assert tag == "step 8" and result.episodes == 1
+    finally:
+        process.close()

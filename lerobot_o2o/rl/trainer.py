@@ -45,6 +45,7 @@ from lerobot_o2o.rl import checkpoint
 from lerobot_o2o.rl.buffer import Hindsight, ReplayBuffer
 from lerobot_o2o.rl.collector import EnvProcess, LocalEnv
 from lerobot_o2o.rl.curves import plot_learning_curve
+from lerobot_o2o.rl.eval_process import EvalProcess
 from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
 from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
@@ -67,6 +68,10 @@ class EvalConfig:
     episodes: int = 20  # deterministic episodes per evaluation
     seed: int = 100_000  # reset seeds seed, seed+1, ... (clear of the datasets' 0-2000)
     video: bool = False  # save the first episode's global view of each evaluation as an MP4
+    # Evaluate in a process of its own while training goes on (rl/eval_process.py): the same episodes,
+    # weights and eval log, without stopping training for them. None = auto: on with the env process (from
+    # pixels, where an evaluation renders as many frames as 1000 training steps), off from true state.
+    background: bool | None = None
 
 
 @dataclass
@@ -311,10 +316,17 @@ class Trainer:
             frame_dtype,
         )
         self.collector = self._make_collector()
-        # one env per evaluation episode: they run side by side, the policy acting on all at once; with an
-        # env process, half of them live there (idle during evaluations, it renders those episodes)
-        self.remote_eval_envs = self.collector.eval_envs() if isinstance(self.collector, EnvProcess) else []
-        local = cfg.eval.episodes - len(self.remote_eval_envs)
+        # one env per evaluation episode: they run side by side, the policy acting on all at once; in the
+        # eval process (eval.background), or here and, with an env process, half of them there (idle during
+        # evaluations, it renders those episodes)
+        self.eval_process = (
+            EvalProcess(self._env_factory(), cfg.eval.episodes, self.policy.config, stats)
+            if self.background_eval
+            else None
+        )
+        remote = isinstance(self.collector, EnvProcess) and self.eval_process is None
+        self.remote_eval_envs = self.collector.eval_envs() if remote else []
+        local = 0 if self.eval_process else cfg.eval.episodes - len(self.remote_eval_envs)
         self.eval_envs = [self._make_env() for _ in range(local)]
         self.hindsight = self._hindsight()
         self.env_steps = 0  # online env steps so far
@@ -346,14 +358,23 @@ class Trainer:
     def _make_env(self):
         return self._env_factory()()
 
+    @property
+    def uses_env_process(self) -> bool:
+        """``env_process``, or for None (auto) whether the policy reads pixels."""
+        return self.cfg.policy.uses_pixels if self.cfg.env_process is None else self.cfg.env_process
+
+    @property
+    def background_eval(self) -> bool:
+        """``eval.background``, or for None (auto) whether the online env has a process of its own."""
+        return self.uses_env_process if self.cfg.eval.background is None else self.cfg.eval.background
+
     def _make_collector(self) -> LocalEnv | EnvProcess:
         """The online env: in its own process (``env_process``; auto: from pixels) or in this one."""
-        in_process = self.cfg.env_process
-        if in_process is None:
-            in_process = self.cfg.policy.uses_pixels
-        if not in_process:
+        if not self.uses_env_process:
             return LocalEnv(self._make_env())
-        return EnvProcess(self._env_factory(), num_eval_envs=self.cfg.eval.episodes // 2)
+        return EnvProcess(
+            self._env_factory(), num_eval_envs=0 if self.background_eval else self.cfg.eval.episodes // 2
+        )
 
     def _hindsight(self) -> Hindsight | None:
         """HER's relabelling spec from the policy's config (``her_ratio``), rewards from the env's own
@@ -368,7 +389,11 @@ class Trainer:
         else:
             achieved = state_input.columns("observation.state", GRIPPER_COLUMNS)
         desired = state_input.columns("observation.environment_state", GOAL_COLUMNS)
-        return Hindsight(ratio, achieved, desired, self.eval_envs[0].unwrapped.compute_reward)
+        from lerobot_o2o.envs import O2OFetchEnv
+
+        # (any env of the task computes it: a camera-less one when the eval envs live in another process)
+        env = self.eval_envs[0].unwrapped if self.eval_envs else O2OFetchEnv(self.cfg.task, obs_type="state")
+        return Hindsight(ratio, achieved, desired, env.compute_reward)
 
     def load_demos(self) -> None:
         """Every dataset episode becomes frames and transitions t -> t+1 (the last frame has no successor)."""
@@ -467,6 +492,9 @@ class Trainer:
         self.current_frame = current
         start, updates_time, eval_time = time.perf_counter(), 0.0, 0.0
         env_seconds_before = self.collector.env_seconds
+        if self.eval_due() and not any(r["env_step"] == self.env_steps for r in self.eval_rows):
+            # resumed from the checkpoint taken just before a background evaluation: run it (same weights)
+            self.evaluate(wait=self.eval_process is None)
         with tqdm(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
             while self.env_steps < cfg.online_steps:
                 t = pcfg.offline_steps + self.env_steps + 1  # the schedule's clock
@@ -490,14 +518,24 @@ class Trainer:
                 self.current_frame = current
                 self.env_steps += 1
                 bar.update(1)
-                if self.env_steps % cfg.eval.every == 0 or self.env_steps == cfg.online_steps:
-                    tic = time.perf_counter()
-                    row = self.evaluate()
-                    eval_time += time.perf_counter() - tic
+                tic = time.perf_counter()
+                if self.eval_process is None:
+                    row = self.evaluate() if self.eval_due() else None
+                    if self.env_steps % cfg.checkpoint_every == 0:
+                        self.save_checkpoint()
+                else:  # a finished background evaluation joins the log; the checkpoint comes before this
+                    row = self.collect_evaluation(block=False)  # step's evaluation, which a resume re-runs
+                    if self.env_steps % cfg.checkpoint_every == 0:
+                        self.save_checkpoint()
+                    if self.eval_due():
+                        self.evaluate(wait=False)
+                eval_time += time.perf_counter() - tic
+                if row is not None:
                     elapsed = time.perf_counter() - start
                     bar.set_postfix(success=f"{row['success']:.0%}", sps=f"{bar.n / max(elapsed, 1e-9):.0f}")
-                if self.env_steps % cfg.checkpoint_every == 0:
-                    self.save_checkpoint()
+        tic = time.perf_counter()  # the last background evaluation counts in the run's time
+        self.collect_evaluation(block=True)
+        eval_time += time.perf_counter() - tic
         steps = cfg.online_steps - first_step
         if steps > 0:
             elapsed = max(time.perf_counter() - start, 1e-9)
@@ -511,6 +549,7 @@ class Trainer:
                 "env_ceiling_steps_per_s": ceiling,
                 "collection_share": steps / elapsed / ceiling,
                 "env_process": isinstance(self.collector, EnvProcess),
+                "eval_background": self.eval_process is not None,
             }
 
     def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
@@ -519,27 +558,50 @@ class Trainer:
         (frame_id,) = self.buffer.add_frames(*self.featurizer.frames(batch))
         return frame_id, batch
 
-    def evaluate(self) -> dict[str, Any]:
+    def eval_due(self) -> bool:
+        """Whether the current env step has an evaluation (every ``eval.every`` and at the budget's end)."""
+        return self.env_steps > 0 and (
+            self.env_steps % self.cfg.eval.every == 0 or self.env_steps == self.cfg.online_steps
+        )
+
+    def evaluate(self, wait: bool = True) -> dict[str, Any] | None:
+        """Evaluate the policy as it is now and log the row; returns it. With the eval process the policy's
+        weights go there and, unless ``wait``, training goes on: the row joins the log when it comes back
+        (:meth:`collect_evaluation`) and None is returned."""
         cfg = self.cfg
-        frames: list | None = [] if cfg.eval.video else None
+        head = {"env_step": self.env_steps, "update": self.t, **self.policy.schedule_values(self.schedule_t)}
+        if self.eval_process is None:
+            frames: list | None = [] if cfg.eval.video else None
 
-        def act(obs):
-            return self.featurizer.act(self.featurizer.lerobot_batch(obs))
+            def act(obs):
+                return self.featurizer.act(self.featurizer.lerobot_batch(obs))
 
-        envs = [*self.eval_envs, *self.remote_eval_envs]  # (the first, for the video, in this process)
-        result = evaluate(envs, act, cfg.eval.episodes, cfg.eval.seed, frames)
-        t = self.schedule_t
-        row = {
-            "env_step": self.env_steps,
-            "update": self.t,
-            **self.policy.schedule_values(t),
-            **result.row(),
-            **self.train_stats.row(),
-        }
+            envs = [*self.eval_envs, *self.remote_eval_envs]  # (the first, for the video, in this process)
+            result = evaluate(envs, act, cfg.eval.episodes, cfg.eval.seed, frames)
+            return self._log_evaluation(head, self.train_stats.row(), result, frames)
+        self.collect_evaluation(block=True)  # (one at a time: the previous one is long done by now)
+        weights = self.policy.state_dict()
+        self.eval_process.submit(
+            (head, self.train_stats.row()), weights, cfg.eval.episodes, cfg.eval.seed, cfg.eval.video
+        )
+        return self.collect_evaluation(block=True) if wait else None
+
+    def collect_evaluation(self, block: bool) -> dict[str, Any] | None:
+        """The background evaluation's row once it has finished (``block``: wait for it), else None."""
+        if self.eval_process is None:
+            return None
+        done = self.eval_process.wait() if block else self.eval_process.poll()
+        if done is None:
+            return None
+        (head, train), result, frames = done
+        return self._log_evaluation(head, train, result, frames)
+
+    def _log_evaluation(self, head: dict, train: dict, result, frames: list | None) -> dict[str, Any]:
+        row = {**head, **result.row(), **train}
         self.eval_rows.append(row)
         write_eval_log(self.out, self.eval_rows)
         if frames:
-            self._write_video(frames, self.out / "videos" / f"eval_{self.env_steps:07d}.mp4")
+            self._write_video(frames, self.out / "videos" / f"eval_{row['env_step']:07d}.mp4")
         log.info("eval %s", row)
         return row
 
@@ -551,6 +613,7 @@ class Trainer:
         imageio.mimsave(path, frames, fps=25)
 
     def save_checkpoint(self) -> None:
+        self.collect_evaluation(block=True)  # an earlier step's background evaluation belongs in it
         state = {
             "optimizer": self.optimizer.state_dict(),
             "env_steps": self.env_steps,
@@ -654,7 +717,7 @@ class Trainer:
         return plot_learning_curve(self.eval_rows, self.out / "learning_curve.png", title, trans)
 
     def close(self) -> None:
-        for env in (self.collector, *self.eval_envs):
+        for env in (self.collector, *self.eval_envs, *filter(None, [self.eval_process])):
             env.close()
 
 
@@ -725,28 +788,31 @@ def train(cfg: TrainConfig) -> Path:
     # after the checks above: a refused resume or branch leaves the run's config as it was
     write_json(out / "train_config.json", resolved_config(cfg))
     _record_provenance(out / "provenance.json", trainer.env_steps)
-    start, started_at = time.perf_counter(), trainer.env_steps  # > 0 when resumed or extended
-    trainer.run_offline()
-    if trainer.env_steps == 0 and not any(r["env_step"] == 0 for r in trainer.eval_rows):
-        trainer.evaluate()  # the end of the offline phase: must keep what the demos teach
+    try:
+        start, started_at = time.perf_counter(), trainer.env_steps  # > 0 when resumed or extended
+        trainer.run_offline()
+        if trainer.env_steps == 0 and not any(r["env_step"] == 0 for r in trainer.eval_rows):
+            trainer.evaluate()  # the end of the offline phase: must keep what the demos teach
+            trainer.save_checkpoint()
+        # (a branch at step 0: no copy)
+        at_offline_end = trainer.env_steps == 0 and (out / "checkpoint").exists()
+        if cfg.keep_offline_checkpoint and at_offline_end and not (out / "offline_checkpoint").exists():
+            trainer.keep_offline_checkpoint()  # here, not above: a kill between the writes resumes to this
+        trainer.run_online()
         trainer.save_checkpoint()
-    at_offline_end = trainer.env_steps == 0 and (out / "checkpoint").exists()  # (a branch at step 0: no copy)
-    if cfg.keep_offline_checkpoint and at_offline_end and not (out / "offline_checkpoint").exists():
-        trainer.keep_offline_checkpoint()  # here, not above: a kill between the two writes resumes to this
-    trainer.run_online()
-    trainer.save_checkpoint()
-    final = trainer.save_final()
-    curve = trainer.plot()
-    summary = {
-        "final_success": trainer.eval_rows[-1]["success"],
-        "offline_end_success": next(r["success"] for r in trainer.eval_rows if r["env_step"] == 0),
-        "seconds": time.perf_counter() - start,  # this process's wall time, from env step started_at
-        "started_at_env_step": started_at,
-        "torch_threads": torch.get_num_threads(),
-        **getattr(trainer, "throughput", {}),
-    }
-    write_json(out / "summary.json", summary)
-    trainer.close()
+        final = trainer.save_final()
+        curve = trainer.plot()
+        summary = {
+            "final_success": trainer.eval_rows[-1]["success"],
+            "offline_end_success": next(r["success"] for r in trainer.eval_rows if r["env_step"] == 0),
+            "seconds": time.perf_counter() - start,  # this process's wall time, from env step started_at
+            "started_at_env_step": started_at,
+            "torch_threads": torch.get_num_threads(),
+            **getattr(trainer, "throughput", {}),
+        }
+        write_json(out / "summary.json", summary)
+    finally:  # (a failed or interrupted run leaves no env or evaluation process behind)
+        trainer.close()
     speed = ""
     if "collection_share" in summary:  # (a resumed run that had no online steps left has no rates)
         speed = (
