@@ -2,19 +2,23 @@
 
 From pixels an evaluation renders as many frames as 1000 training steps do (20 episodes of 50 steps, three
 views each): run in the trainer's process it stops training for that long, a third of a run's wall time.
-Here a child process holds the evaluation envs and a copy of the policy: :meth:`EvalProcess.submit` sends it
-the policy's weights of that moment and returns at once; the child renders and acts (on the core the env
-process leaves idle while the trainer updates) and :meth:`EvalProcess.poll` hands the result back later.
-The episodes, their seeds and the weights are those a synchronous evaluation at the same step would use, and
-all its envs act in one batch as there, so the eval log is the same either way.
+Here a child process holds the evaluation envs and a copy of the policy: :meth:`EvalProcess.submit` sends
+it the policy's weights of that moment and returns at once; the child renders and acts, niced below the
+trainer and the env process, in the CPU time they leave idle (the env process's core while the trainer
+updates), and :meth:`EvalProcess.poll` hands the result back later. The episodes, their seeds and the
+weights are those a synchronous evaluation at the same step would use, and all its envs act in one batch as
+there, so the eval log is the same either way.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import traceback
 from collections.abc import Callable
 from typing import Any
+
+EVAL_NICENESS = 10  # the eval process's nice increment (Linux: ~1/10 of the trainer's CPU weight)
 
 
 def _serve(conn, make_env: Callable[[], Any], num_envs: int, policy_config, dataset_stats) -> None:
@@ -30,6 +34,10 @@ def _serve(conn, make_env: Callable[[], Any], num_envs: int, policy_config, data
     from lerobot_o2o.rl.observations import Featurizer
 
     torch.set_num_threads(1)  # beside the trainer and the env process on the same cores
+    # below them in the scheduler: the updates and the training env are the run's critical path, and an
+    # evaluation has the next 1000 env steps' time to finish in the CPU time they leave idle (at nice 0
+    # the three processes shared the cores evenly: 32.9 env steps/s end to end against 40.2 niced)
+    os.nice(EVAL_NICENESS)
     envs = [make_env() for _ in range(num_envs)]
     policy = policy_class(policy_config)(policy_config, dataset_stats=dataset_stats)
     preprocessor, _ = make_pre_post_processors(policy_config, dataset_stats)
