@@ -12,6 +12,8 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
     python benchmarks/throughput.py --part collection --online_steps 1000 \
         --collection_encoders outputs/encoders/reach_expert outputs/encoders/reach_expert_64 \
         --dataset outputs/datasets/reach_expert_64   # pixel runs end to end against their render ceiling
+    python benchmarks/throughput.py --part pixel_recipe --online_steps 10000  # the shipped pixel recipe's
+        # online phase with evaluations in the background and in the trainer (its encoder: method.md)
 
 The batch: 256 (O2O-TD3's batch size) transitions of 266-d features (the frozen 256-d CURL output + the
 10-d robot state), 4-d actions. LeRobot's SAC (``lerobot.rl.algorithms.sac.SACAlgorithm`` with a
@@ -272,6 +274,47 @@ def collection(online_steps: int, encoders: dict[int, Path], datasets: dict[int,
     return out
 
 
+def pixel_recipe(online_steps: int, config: Path = ROOT / "configs" / "o2o" / "reach_hindsight.json") -> dict:
+    """The shipped label-free pixel recipe's online phase, ``online_steps`` env steps from one end-of-offline
+    checkpoint, with its evaluations in their own process (``eval.background``, the default from pixels) and
+    in the trainer's and the env process: env steps/s end to end against the render+physics ceiling each
+    run measured, and whether the two eval logs are identical (they must be)."""
+    import draccus
+
+    from lerobot_o2o.rl.trainer import TrainConfig, train
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "offline"
+        train(draccus.parse(TrainConfig, str(config), args=["--online_steps=0", f"--output_dir={base}"]))
+        logs = {}
+        for background in (True, False):
+            run = Path(tmp) / f"background_{background}"
+            args = [
+                f"--branch_from={base / 'offline_checkpoint'}",
+                f"--online_steps={online_steps}",
+                f"--eval.background={str(background).lower()}",
+                f"--output_dir={run}",
+            ]
+            summary = json.loads(
+                (train(draccus.parse(TrainConfig, str(config), args=args)) / "summary.json").read_text()
+            )
+            keys = (
+                "online_env_steps_per_s",
+                "collection_env_steps_per_s",
+                "updates_per_s",
+                "env_ceiling_steps_per_s",
+            )
+            row = {k: round(summary[k], 1) for k in keys}
+            row["collection_share"] = round(summary["collection_share"], 3)
+            out[f"{'background' if background else 'sync'}_eval"] = row
+            logs[background] = (run / "eval.jsonl").read_text()
+            print("background" if background else "sync", row, flush=True)
+    out["eval_logs_identical"] = logs[True] == logs[False]
+    out["online_steps"], out["config"] = online_steps, str(config.relative_to(ROOT))
+    return out
+
+
 FINETUNE_SETTINGS = (None, 4, 3, 2, 1, 0)  # the frozen encoder, then frozen_conv_layers 4 ... 0
 
 
@@ -412,7 +455,17 @@ def main() -> None:
     )
     parser.add_argument(
         "--part",
-        choices=["updates", "e2e", "state", "finetune", "precision", "encoder_cost", "collection", "all"],
+        choices=[
+            "updates",
+            "e2e",
+            "state",
+            "finetune",
+            "precision",
+            "encoder_cost",
+            "collection",
+            "pixel_recipe",
+            "all",
+        ],
         default="all",
     )
     parser.add_argument("--task", default="pick_and_place", help="the state part's task")
@@ -480,6 +533,8 @@ def main() -> None:
         encoders = {100: args.collection_encoders[0], 64: args.collection_encoders[1]}
         datasets = {100: ROOT / "datasets" / "reach_expert", 64: args.dataset}
         result["collection_reach"] = collection(args.online_steps, encoders, datasets, args.threads)
+    if args.part == "pixel_recipe":  # ~10 min at 10k steps; the recipe's encoder and demos (method.md)
+        result["pixel_recipe_run_reach_background_eval"] = pixel_recipe(args.online_steps)
     if args.part == "precision":  # ~1 min
         result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
     if args.part == "encoder_cost":  # ~1 min
