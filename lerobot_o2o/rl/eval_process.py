@@ -22,9 +22,9 @@ EVAL_NICENESS = 10  # the eval process's nice increment (Linux: ~1/10 of the tra
 
 
 def _serve(conn, make_env: Callable[[], Any], num_envs: int, policy_config, dataset_stats) -> None:
-    """The eval process: ``num_envs`` envs and a policy built from ``policy_config``; answers
-    ``(tag, weights as torch.save bytes, episodes, seed, video)`` with ``(ok, tag, EvalResult or traceback, frames)`` until
-    ``None``."""
+    """The eval process: ``num_envs`` envs and a policy built from ``policy_config``, on its device; answers
+    ``(tag, weights as torch.save bytes, episodes, seed, video)`` with ``(ok, tag, EvalResult or traceback,
+    frames)`` until ``None``."""
     import io
 
     import torch
@@ -39,7 +39,7 @@ def _serve(conn, make_env: Callable[[], Any], num_envs: int, policy_config, data
     # the three processes shared the cores evenly: 32.9 env steps/s end to end against 40.2 niced)
     os.nice(EVAL_NICENESS)
     envs = [make_env() for _ in range(num_envs)]
-    policy = policy_class(policy_config)(policy_config, dataset_stats=dataset_stats)
+    policy = policy_class(policy_config)(policy_config, dataset_stats=dataset_stats).to(policy_config.device)
     preprocessor, _ = make_pre_post_processors(policy_config, dataset_stats)
     featurizer = Featurizer(policy, preprocessor, num_crops=1, seed=0)  # (acting only: no crops drawn)
 
@@ -55,7 +55,8 @@ def _serve(conn, make_env: Callable[[], Any], num_envs: int, policy_config, data
             return
         tag, weights, episodes, seed, video = request
         try:
-            policy.load_state_dict(torch.load(io.BytesIO(weights), weights_only=True))
+            weights = torch.load(io.BytesIO(weights), map_location=policy_config.device, weights_only=True)
+            policy.load_state_dict(weights)
             frames: list | None = [] if video else None
             conn.send((True, tag, evaluate(envs, act, episodes, seed, frames), frames))
         except Exception:
