@@ -237,6 +237,21 @@ COLLECTION_SETTINGS = {
 }
 
 
+def _rates(summary: dict) -> dict:
+    """A run's ``summary.json`` rates: env steps/s (end to end, without evaluations), updates/s, the
+    render+physics ceiling and the share of it reached."""
+    keys = (
+        "online_env_steps_per_s",
+        "collection_env_steps_per_s",
+        "updates_per_s",
+        "env_ceiling_steps_per_s",
+    )
+    return {
+        **{k: round(summary[k], 1) for k in keys},
+        "collection_share": round(summary["collection_share"], 3),
+    }
+
+
 def collection(online_steps: int, encoders: dict[int, Path], datasets: dict[int, Path], threads: int) -> dict:
     """Pixel training end to end on Reach (three views), the env in the trainer's process against its own
     process (``env_process``): ``online_steps`` env steps with one 20-episode evaluation at the end (a
@@ -265,9 +280,7 @@ def collection(online_steps: int, encoders: dict[int, Path], datasets: dict[int,
                     env_process=env_process,
                 )
                 summary = json.loads((train(cfg) / "summary.json").read_text())
-            keys = ("online_env_steps_per_s", "collection_env_steps_per_s", "updates_per_s")
-            row = {k: round(summary[k], 1) for k in (*keys, "env_ceiling_steps_per_s")}
-            row["collection_share"] = round(summary["collection_share"], 3)
+            row = _rates(summary)
             out[f"{name}/env_process_{'on' if env_process else 'off'}"] = row
             print(name, "env_process", env_process, row, flush=True)
     out["online_steps"], out["torch_threads"] = online_steps, threads
@@ -299,14 +312,7 @@ def pixel_recipe(online_steps: int, config: Path = ROOT / "configs" / "o2o" / "r
             summary = json.loads(
                 (train(draccus.parse(TrainConfig, str(config), args=args)) / "summary.json").read_text()
             )
-            keys = (
-                "online_env_steps_per_s",
-                "collection_env_steps_per_s",
-                "updates_per_s",
-                "env_ceiling_steps_per_s",
-            )
-            row = {k: round(summary[k], 1) for k in keys}
-            row["collection_share"] = round(summary["collection_share"], 3)
+            row = _rates(summary)
             out[f"{'background' if background else 'sync'}_eval"] = row
             logs[background] = (run / "eval.jsonl").read_text()
             print("background" if background else "sync", row, flush=True)

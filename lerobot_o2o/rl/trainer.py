@@ -331,6 +331,7 @@ class Trainer:
         self.hindsight = self._hindsight()
         self.env_steps = 0  # online env steps so far
         self.eval_rows: list[dict[str, Any]] = []
+        self.eval_seconds = 0.0  # time this process spent evaluating or waiting for an evaluation
         self.train_stats = TrainStats()  # since the last eval row
         self.current_frame: int | None = None  # the buffer frame of the online env's current observation
         self.resumed_episode: dict[str, Any] | None = None  # from a checkpoint, for run_online
@@ -490,7 +491,7 @@ class Trainer:
             obs, _ = self.collector.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
             current, batch = self._insert_frame(obs)
         self.current_frame = current
-        start, updates_time, eval_time = time.perf_counter(), 0.0, 0.0
+        start, updates_time, eval_seconds_before = time.perf_counter(), 0.0, self.eval_seconds
         env_seconds_before = self.collector.env_seconds
         if self.eval_due() and not any(r["env_step"] == self.env_steps for r in self.eval_rows):
             # resumed from the checkpoint taken just before a background evaluation: run it (same weights)
@@ -518,24 +519,19 @@ class Trainer:
                 self.current_frame = current
                 self.env_steps += 1
                 bar.update(1)
-                tic = time.perf_counter()
                 if self.eval_process is None:
                     row = self.evaluate() if self.eval_due() else None
-                    if self.env_steps % cfg.checkpoint_every == 0:
-                        self.save_checkpoint()
-                else:  # a finished background evaluation joins the log; the checkpoint comes before this
-                    row = self.collect_evaluation(block=False)  # step's evaluation, which a resume re-runs
-                    if self.env_steps % cfg.checkpoint_every == 0:
-                        self.save_checkpoint()
-                    if self.eval_due():
-                        self.evaluate(wait=False)
-                eval_time += time.perf_counter() - tic
+                else:  # a finished background evaluation joins the log
+                    row = self.collect_evaluation(block=False)
+                if self.env_steps % cfg.checkpoint_every == 0:
+                    self.save_checkpoint()
+                if self.eval_process is not None and self.eval_due():
+                    self.evaluate(wait=False)  # after the checkpoint: a resume from it re-runs this one
                 if row is not None:
                     elapsed = time.perf_counter() - start
                     bar.set_postfix(success=f"{row['success']:.0%}", sps=f"{bar.n / max(elapsed, 1e-9):.0f}")
-        tic = time.perf_counter()  # the last background evaluation counts in the run's time
-        self.collect_evaluation(block=True)
-        eval_time += time.perf_counter() - tic
+        self.collect_evaluation(block=True)  # the last background evaluation counts in the run's time
+        eval_time = self.eval_seconds - eval_seconds_before
         steps = cfg.online_steps - first_step
         if steps > 0:
             elapsed = max(time.perf_counter() - start, 1e-9)
@@ -577,20 +573,26 @@ class Trainer:
                 return self.featurizer.act(self.featurizer.lerobot_batch(obs))
 
             envs = [*self.eval_envs, *self.remote_eval_envs]  # (the first, for the video, in this process)
+            tic = time.perf_counter()
             result = evaluate(envs, act, cfg.eval.episodes, cfg.eval.seed, frames)
+            self.eval_seconds += time.perf_counter() - tic
             return self._log_evaluation(head, self.train_stats.row(), result, frames)
         self.collect_evaluation(block=True)  # (one at a time: the previous one is long done by now)
+        tic = time.perf_counter()
         weights = self.policy.state_dict()
         self.eval_process.submit(
             (head, self.train_stats.row()), weights, cfg.eval.episodes, cfg.eval.seed, cfg.eval.video
         )
+        self.eval_seconds += time.perf_counter() - tic
         return self.collect_evaluation(block=True) if wait else None
 
     def collect_evaluation(self, block: bool) -> dict[str, Any] | None:
         """The background evaluation's row once it has finished (``block``: wait for it), else None."""
         if self.eval_process is None:
             return None
+        tic = time.perf_counter()
         done = self.eval_process.wait() if block else self.eval_process.poll()
+        self.eval_seconds += time.perf_counter() - tic
         if done is None:
             return None
         (head, train), result, frames = done
