@@ -1129,3 +1129,33 @@ def test_a_failing_evaluation_process_says_what_failed():
         assert tag == "step 8" and result.episodes == 1
     finally:
         process.close()
+
+
+@pytest.mark.parametrize("which", ["env", "eval"])
+def test_a_child_process_that_dies_names_itself_and_the_flag_that_avoids_it(which):
+    # the child cannot build its envs (no such task) and dies: the next request says which process exited,
+    # with its exit code, and the flag that keeps its work in the trainer's process (not a bare EOFError)
+    import functools
+
+    from lerobot_o2o.rl.collector import EnvProcess
+    from lerobot_o2o.rl.eval_process import EvalProcess
+    from lerobot_o2o.rl.evaluate import make_policy_env
+
+    policy = state_policy()
+    make = functools.partial(make_policy_env, "no_such_task", policy.config)
+    if which == "env":
+        process = EnvProcess(make)
+        request, expected = (
+            (lambda: process.reset(seed=0)),
+            r"env process exited before 'reset'.*--env_process=false",
+        )
+    else:
+        process = EvalProcess(make, 1, policy.config, None)
+        request = lambda: (process.submit("step 3", policy.state_dict(), episodes=1, seed=0), process.wait())  # noqa: E731
+        expected = r"evaluation process exited (before|while) evaluating 'step 3'.*--eval.background=false"
+    try:
+        with pytest.raises(RuntimeError, match=rf"(?s){expected}") as error:
+            request()
+        assert "exit code 1" in str(error.value)
+    finally:
+        process.close()

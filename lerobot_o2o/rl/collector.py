@@ -12,11 +12,12 @@ Both count ``env_seconds``: the time the env itself spent in ``step`` and ``rese
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 import traceback
 from collections.abc import Callable
 from typing import Any
+
+from lerobot_o2o.rl.child_process import ChildProcess
 
 
 class LocalEnv:
@@ -105,36 +106,18 @@ class EnvProcess:
     ``make_env`` must pickle (e.g. a ``functools.partial`` of a module-level function)."""
 
     def __init__(self, make_env: Callable[[], Any], num_eval_envs: int = 0):
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(
-            target=_serve, args=(child, make_env, num_eval_envs), daemon=True, name="o2o-env"
+        self._child = ChildProcess(
+            _serve, (make_env, num_eval_envs), "o2o-env", "the env process", "--env_process=false"
         )
-        self._process.start()
-        child.close()
         self.num_eval_envs = num_eval_envs
         self.env_seconds = 0.0  # the training env's (index 0)
         self._pending = False
 
     def _send(self, command: str, index: int, args: tuple) -> None:
-        try:
-            self._conn.send((command, index, args))
-        except BrokenPipeError:
-            raise self._exited(command) from None
-
-    def _exited(self, command: str) -> RuntimeError:
-        self._process.join(timeout=5)
-        return RuntimeError(
-            f"the env process exited before {command!r} (exit code {self._process.exitcode}; its traceback is "
-            "above). A spawned process re-imports the main script: run training from a file or a console "
-            "script (not stdin), or pass --env_process=false"
-        )
+        self._child.send((command, index, args), f"before {command!r}")
 
     def _reply(self, command: str, index: int = 0) -> Any:
-        try:
-            ok, value, seconds = self._conn.recv()
-        except EOFError:
-            raise self._exited(command) from None
+        ok, value, seconds = self._child.recv(f"before {command!r}")
         if not ok:
             raise RuntimeError(f"the env process failed in {command!r}:\n{value}")
         if index == 0 and command in ("reset", "step"):
@@ -173,17 +156,7 @@ class EnvProcess:
         return [RemoteEvalEnv(self, i) for i in range(1, self.num_eval_envs + 1)]
 
     def close(self) -> None:
-        if self._process.is_alive():
-            try:
-                if self._pending:
-                    self.step_wait()
-                self._send("close", 0, ())
-                self._process.join(timeout=10)
-            except (BrokenPipeError, EOFError, RuntimeError):
-                pass
-        if self._process.is_alive():
-            self._process.terminate()
-        self._conn.close()
+        self._child.close(("close", 0, ()), before=self.step_wait if self._pending else None)
 
 
 class RemoteEvalEnv:

@@ -12,11 +12,12 @@ there, so the eval log is the same either way.
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 import traceback
 from collections.abc import Callable
 from typing import Any
+
+from lerobot_o2o.rl.child_process import ChildProcess
 
 EVAL_NICENESS = 10  # the eval process's nice increment (Linux: ~1/10 of the trainer's CPU weight)
 
@@ -70,16 +71,13 @@ class EvalProcess:
     policy's ``encoder_config``: the weights come with each request)."""
 
     def __init__(self, make_env: Callable[[], Any], num_envs: int, policy_config, dataset_stats):
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(
-            target=_serve,
-            args=(child, make_env, num_envs, policy_config, dataset_stats),
-            daemon=True,
-            name="o2o-eval",
+        self._child = ChildProcess(
+            _serve,
+            (make_env, num_envs, policy_config, dataset_stats),
+            "o2o-eval",
+            "the evaluation process",
+            "--eval.background=false",
         )
-        self._process.start()
-        child.close()
         self.pending: Any = None  # the tag of the evaluation in flight, or None
 
     def submit(self, tag: Any, weights: dict, episodes: int, seed: int, video: bool = False) -> None:
@@ -94,15 +92,12 @@ class EvalProcess:
             raise RuntimeError("an evaluation is already in flight: wait() for it first")
         buffer = io.BytesIO()
         torch.save(weights, buffer)
-        try:
-            self._conn.send((tag, buffer.getvalue(), episodes, seed, video))
-        except BrokenPipeError:
-            raise self._exited() from None
+        self._child.send((tag, buffer.getvalue(), episodes, seed, video), f"before evaluating {tag!r}")
         self.pending = tag
 
     def poll(self) -> tuple[Any, Any, list | None] | None:
         """The finished evaluation ``(tag, EvalResult, frames)``, or None while none has finished."""
-        if self.pending is None or not self._conn.poll():
+        if self.pending is None or not self._child.poll():
             return None
         return self._receive()
 
@@ -111,30 +106,11 @@ class EvalProcess:
         return None if self.pending is None else self._receive()
 
     def _receive(self) -> tuple[Any, Any, list | None]:
-        try:
-            ok, tag, value, frames = self._conn.recv()
-        except EOFError:
-            raise self._exited() from None
+        ok, tag, value, frames = self._child.recv(f"while evaluating {self.pending!r}")
         self.pending = None
         if not ok:
             raise RuntimeError(f"the evaluation process failed at {tag!r}:\n{value}")
         return tag, value, frames
 
-    def _exited(self) -> RuntimeError:
-        self._process.join(timeout=5)
-        return RuntimeError(
-            f"the evaluation process exited (exit code {self._process.exitcode}; its traceback is above). A "
-            "spawned process re-imports the main script: run training from a file or a console script (not "
-            "stdin), or pass --eval.background=false"
-        )
-
     def close(self) -> None:
-        if self._process.is_alive():
-            try:
-                self._conn.send(None)
-                self._process.join(timeout=10)
-            except (BrokenPipeError, EOFError):
-                pass
-        if self._process.is_alive():
-            self._process.terminate()
-        self._conn.close()
+        self._child.close(None)
