@@ -295,6 +295,13 @@ def _stages(evals: list[dict[str, Any] | None], names: list[str]) -> str:
     )
 
 
+def camera_rig(cell: Cell) -> str:
+    """The camera rig a pixel cell's encoder saw (read from its seeds' resolved configs)."""
+    policy = next(iter(cell.configs.values()), {}).get("policy", {})
+    # an encoder from before camera rigs were named saw the first rig ("paper", envs/cameras.py)
+    return (policy.get("encoder_config") or {}).get("camera_rig") or "paper"
+
+
 def goal_input(cell: Cell) -> str:
     """How the goal (and any simulator label) reaches a cell's policy: through the cameras only, also as the
     xyz a user commands (goal_vector), or as the true xyz a simulator gives (read from its seeds' resolved
@@ -302,9 +309,7 @@ def goal_input(cell: Cell) -> str:
     if cell.obs == "state":
         return "xyz (state)"
     policy = next(iter(cell.configs.values()), {}).get("policy", {})
-    # an encoder from before camera rigs were named saw the first rig ("paper", envs/cameras.py)
-    rig = (policy.get("encoder_config") or {}).get("camera_rig") or "paper"
-    notes = [f"cameras ({rig} rig)"]
+    notes = [f"cameras ({camera_rig(cell)} rig)"]
     if policy.get("goal_vector"):
         notes.append("goal xyz as a command")
     if policy.get("privileged_environment_state"):
@@ -375,7 +380,8 @@ def _plot_cells(ax, cells: list[Cell], key: str = "success", labels: dict[str, s
     for i, cell in enumerate(cells):
         steps, mean, low, high = success_curve(cell, key)
         name = (labels or {}).get(cell.cell) or method_label(cell.method, cell.obs)
-        label = f"{name} ({cell.obs}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
+        view = cell.obs if cell.obs == "state" else f"pixels, {camera_rig(cell)} rig"  # (rigs can differ)
+        label = f"{name} ({view}, {len(cell.seeds)} seed{'s' * (len(cell.seeds) > 1)})"
         dash, marker = _STYLES[i % len(_STYLES)]
         (line,) = ax.plot(steps, mean, ls=dash, marker=marker, ms=3.5, mfc="none", lw=1.2, label=label)
         if len(cell.seeds) > 1:
