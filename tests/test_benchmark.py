@@ -66,6 +66,19 @@ def write_cell(root: Path, task, cell, seed, successes, transition=0):
     (d / "train_config.json").write_text(json.dumps({"policy": {"transition_steps": transition}}))
 
 
+def test_the_headline_shows_the_label_free_recipe_or_its_first_version_where_only_that_ran(tmp_path):
+    from lerobot_o2o.bench.report import PIXEL_RECIPE, PIXEL_RECIPE_FIRST, headline_markdown, method_label
+
+    write_cell(tmp_path, "reach", PIXEL_RECIPE, 0, [0.5, 0.9, 1.0])
+    write_cell(tmp_path, "reach", PIXEL_RECIPE_FIRST, 0, [0.5, 0.6, 0.9])
+    write_cell(tmp_path, "pick_and_place", PIXEL_RECIPE_FIRST, 0, [0.0, 0.05, 0.0])
+    rows = headline_markdown(load_cells(tmp_path)).splitlines()
+    reach = [r for r in rows if r.startswith("| Reach | O2O + anchors")]
+    assert reach == [r for r in rows if method_label(PIXEL_RECIPE) in r] and len(reach) == 1
+    assert "| 1.0k |" in reach[0]  # the recipe's cell (90% at 1k), not its first version's (2k)
+    assert any(r.startswith(f"| PickAndPlace | {method_label(PIXEL_RECIPE_FIRST)} |") for r in rows)
+
+
 def test_aggregate_writes_the_table_with_paper_numbers_and_renders_every_figure(tmp_path):
     for seed, curve in enumerate(
         [[0.4, 0.9, 1.0, 1.0, 1.0], [0.3, 0.5, 0.9, 1.0, 1.0], [0.2, 0.1, 0.2, 0.3, 0.2]]

@@ -57,6 +57,6 @@ def test_the_label_free_pixel_recipe_is_its_benchmark_cell():
     from lerobot_o2o.bench.cells import compose
 
     shipped = json.loads((CONFIGS / "o2o" / "reach_hindsight.json").read_text())
-    cell = compose("reach", "o2o_demo_rl_frozen_64px_hindsight", "pixels")
+    cell = compose("reach", "o2o_demo_rl_frozen_64px_hindsight_utd2", "pixels")
     assert {k for k in set(shipped) | set(cell) if shipped.get(k) != cell.get(k)} == {"output_dir"}
     assert shipped["policy"]["finetune_encoder"] is False

@@ -63,9 +63,12 @@ def test_a_shipped_policy_was_trained_with_the_shipped_recipe_and_its_card_says_
         k for k, v in recipe["policy"].items() if k != "device" and trained["policy"].get(k) != v
     }  # ("auto" resolves to the run's device)
     assert not differs, differs
+    utd = recipe.get("updates_per_step", 1)
+    assert trained["updates_per_step"] == utd
     card = (model / "README.md").read_text()
     assert "(IBRL)" in card
     assert ("hindsight goals (HER)" in card) != pixels  # HER needs the goal as a vector
+    assert (f"online env steps ({utd} updates each)" in card) == (utd > 1)
 
 
 def test_lerobot_eval_flags_give_each_policy_the_inputs_it_was_trained_on():

@@ -226,8 +226,17 @@ def handover_lines(cells: list[Cell]) -> list[str]:
 # The shipped recipe (configs/o2o/<task>_state.json), the label-free pixel recipe
 # (configs/o2o/reach_hindsight.json) and the paper's method, for the README's headline.
 RECIPE = "o2o_demo_rl"
-PIXEL_RECIPE = "o2o_demo_rl_frozen_64px_hindsight"
-HEADLINE = ((RECIPE, "state"), (PIXEL_RECIPE, "pixels"), ("o2o", "state"), ("o2o", "pixels"))
+PIXEL_RECIPE = "o2o_demo_rl_frozen_64px_hindsight_utd2"
+PIXEL_RECIPE_FIRST = (
+    "o2o_demo_rl_frozen_64px_hindsight"  # (1 update per env step; on PickAndPlace only it ran)
+)
+# each entry: the methods to show, the first one that has a cell on the task
+HEADLINE = (
+    ((RECIPE,), "state"),
+    ((PIXEL_RECIPE, PIXEL_RECIPE_FIRST), "pixels"),
+    (("o2o",), "state"),
+    (("o2o",), "pixels"),
+)
 
 
 def headline_markdown(cells: list[Cell]) -> str:
@@ -238,10 +247,14 @@ def headline_markdown(cells: list[Cell]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for task in TASKS:
-        for method, obs in HEADLINE:
-            cell = next((c for c in cells if c.task == task and c.cell == cell_name(method, obs)), None)
-            if cell is None:
+        for methods, obs in HEADLINE:
+            names = [cell_name(method, obs) for method in methods]
+            found = sorted(
+                (c for c in cells if c.task == task and c.cell in names), key=lambda c: names.index(c.cell)
+            )
+            if not found:
                 continue
+            cell, method = found[0], found[0].method
             m = list(cell.metrics().values())
             start = [x.offline_end_success for x in m if x.offline_end_success is not None]
             lines.append(

@@ -56,6 +56,7 @@ def model_card(
         f"A LeRobot policy trained by `lerobot-o2o-train` on the {task} task from {obs} observations: "
         f"{policy.get('offline_steps')} offline updates on the demos of `{config['dataset'].get('repo_id')}`, "
         f"then {last.get('env_step', 0)} online env steps"
+        + (f" ({utd} updates each)" if (utd := config.get("updates_per_step", 1)) > 1 else "")
         + (f" with {', '.join(techniques)}" if techniques else "")
         + ".",
         "",
