@@ -80,6 +80,11 @@ class Cell:
         return "state" if self.cell.endswith("_state") else "pixels"
 
     @property
+    def policy(self) -> dict[str, Any]:
+        """The policy section of its first seed's resolved config ({} when it has none)."""
+        return next(iter(self.configs.values()), {}).get("policy", {})
+
+    @property
     def budget(self) -> int:
         """The online env steps every seed reached (a seed continued further is read up to here)."""
         return min(rows[-1]["env_step"] for rows in self.seeds.values())
@@ -247,14 +252,12 @@ def headline_markdown(cells: list[Cell]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for task in TASKS:
+        by_name = {c.cell: c for c in cells if c.task == task}
         for methods, obs in HEADLINE:
-            names = [cell_name(method, obs) for method in methods]
-            found = sorted(
-                (c for c in cells if c.task == task and c.cell in names), key=lambda c: names.index(c.cell)
-            )
-            if not found:
+            cell = next((by_name[n] for n in (cell_name(m, obs) for m in methods) if n in by_name), None)
+            if cell is None:
                 continue
-            cell, method = found[0], found[0].method
+            method = cell.method
             m = list(cell.metrics().values())
             start = [x.offline_end_success for x in m if x.offline_end_success is not None]
             lines.append(
@@ -310,9 +313,8 @@ def _stages(evals: list[dict[str, Any] | None], names: list[str]) -> str:
 
 def camera_rig(cell: Cell) -> str:
     """The camera rig a pixel cell's encoder saw (read from its seeds' resolved configs)."""
-    policy = next(iter(cell.configs.values()), {}).get("policy", {})
     # an encoder from before camera rigs were named saw the first rig ("paper", envs/cameras.py)
-    return (policy.get("encoder_config") or {}).get("camera_rig") or "paper"
+    return (cell.policy.get("encoder_config") or {}).get("camera_rig") or "paper"
 
 
 def goal_input(cell: Cell) -> str:
@@ -321,7 +323,7 @@ def goal_input(cell: Cell) -> str:
     configs)."""
     if cell.obs == "state":
         return "xyz (state)"
-    policy = next(iter(cell.configs.values()), {}).get("policy", {})
+    policy = cell.policy
     notes = [f"cameras ({camera_rig(cell)} rig)"]
     if policy.get("goal_vector"):
         notes.append("goal xyz as a command")
@@ -421,8 +423,7 @@ def _panels(plt, count: int):
 
 
 def _transition_steps(cell: Cell) -> int:
-    cfg = next(iter(cell.configs.values()), {})
-    return int(cfg.get("policy", {}).get("transition_steps", 0) or 0)
+    return int(cell.policy.get("transition_steps", 0) or 0)
 
 
 def write_figures(cells: list[Cell], out: Path) -> list[Path]:
