@@ -312,3 +312,39 @@ def test_the_unmarked_rig_draws_no_goal_and_hindsight_refuses_views_that_show_on
         check_views_hide_goal(["global", "wrist", "goal"], "workspace")
     with pytest.raises(ValueError, match=r"but the goal camera \(aimed at the recorded goal\) show"):
         check_views_hide_goal(["global", "goal"], "workspace_unmarked")
+
+
+def test_a_demo_replayed_from_its_recorded_seed_gives_its_recorded_states_and_restores_them():
+    # PickAndPlace's recording rendered every step, which refreshes the kinematics that the next step's
+    # mocap set-up reads: the replay does the same, so it stays on the recording (without, it drifts ~1 cm)
+    from pathlib import Path
+
+    import pyarrow.parquet as pq
+
+    from lerobot_o2o.envs.demo_states import TOLERANCE, replay_states
+
+    root = Path(__file__).resolve().parents[1] / "datasets" / "pick_and_place_expert"
+    frames = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet").to_pandas()
+    seeds = pq.read_table(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet").column("seed")
+    episode = frames[frames["episode_index"] == 9]  # (the episode that drifted most without the refresh)
+    actions = np.stack(episode["action"]).astype(np.float32)
+    recorded = {
+        "agent_pos": np.stack(episode["observation.state"]),
+        "environment_state": np.stack(episode["observation.environment_state"]),
+    }
+    env = O2OFetchEnv("pick_and_place", obs_type="state", render_mode=None)
+    states, deviation = replay_states(env, seeds[9].as_py(), actions, recorded)
+    assert len(states) == len(episode) and deviation <= TOLERANCE
+    block = recorded["environment_state"][:, :3]
+    assert np.linalg.norm(block - block[0], axis=1).max() > 0.05  # (grasped and carried: through contacts)
+
+    other = O2OFetchEnv("pick_and_place", obs_type="state", render_mode=None)
+    other.reset(seed=123)
+    for t in (0, 30, len(states) - 1):  # (after a step the recording's positions lag by one substep)
+        obs = other.restore(states[t])
+        np.testing.assert_allclose(obs["environment_state"], recorded["environment_state"][t], atol=2e-3)
+        np.testing.assert_allclose(obs["agent_pos"][:3], recorded["agent_pos"][t, :3], atol=2e-3)
+    # another episode's seed does not start this one: no states
+    assert replay_states(env, seeds[0].as_py(), actions, recorded)[0] == []
+    env.close()
+    other.close()

@@ -736,6 +736,19 @@ def test_updates_per_step_keeps_the_schedule_on_env_steps(tmp_path):
     assert rows[-1]["update"] == 20 + 2 * 60
 
 
+def test_demo_resets_start_that_share_of_episodes_from_demo_states_and_count_them_apart(tmp_path):
+    from lerobot_o2o.rl.trainer import train
+
+    out = train(small_config(tmp_path / "run", demo_reset_ratio=1.0))
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    # the one episode that ended (at env step 50) started from a demo state; evaluations are unchanged
+    assert rows[-1]["explore_episodes"] == 0 and rows[-1]["explore_demo_start_episodes"] == 1
+    assert "explore_success" not in rows[-1] and rows[-1]["explore_demo_start_success"] in (0.0, 1.0)
+    states = np.load(out / "checkpoint" / "buffer.npz")["states"]
+    demos, first_online = states[:500], states[500]  # (the 10 demos' 500 frames come first)
+    assert np.abs(demos - first_online).max(axis=1).min() < 2e-3  # it is one of the demos' frames
+
+
 def test_state_std_is_floored_and_normalised_states_are_clipped():
     stats = {
         "observation.state": {"mean": np.zeros(10), "std": np.array([0.08] * 3 + [1e-4, 0.0] + [0.005] * 5)},

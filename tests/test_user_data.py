@@ -128,6 +128,12 @@ def test_a_dataset_of_another_task_is_refused(tmp_path, capsys):
     )
 
 
+def test_demo_resets_need_the_demos_reset_seeds(user_dataset, tmp_path, capsys):
+    # LeRobot's own API records no reset seed, so its demos cannot be replayed in the simulator
+    args = [f"--config_path={RECIPE}", f"--dataset.root={user_dataset}", "--demo_reset_ratio=0.25"]
+    _fails(capsys, args, tmp_path / "run", "does not record (the episodes' 'seed'")
+
+
 def test_invalid_numbers_are_refused_at_parse_time(tmp_path, capsys):
     for flag, message in (
         ("--online_steps=-5", "--online_steps=-5: use 0 or more"),

@@ -224,16 +224,23 @@ class O2OFetchEnv(gym.Env):
         self.sim.close()
 
     # -- rendering ----------------------------------------------------------------------------------
+    def refresh_kinematics(self) -> None:
+        """Body, site and camera poses for the current joint positions (cheap). After ``mj_step`` they are
+        those of the last substep's start; rendering refreshes them, so the wrist camera and the bodies are
+        drawn where they are. The next step's mocap set-up reads them too (gymnasium-robotics'
+        ``reset_mocap2body_xpos``), so an env that renders moves differently from one
+        that does not (PickAndPlace's block drifts by up to ~1 cm over an episode): a replay of a recorded
+        (rendered) episode calls this after every step."""
+        mujoco.mj_kinematics(self.sim.model, self.sim.data)
+        mujoco.mj_camlight(self.sim.model, self.sim.data)
+
     def render_camera(self, camera: str) -> np.ndarray:
         """Render one camera (any of the three, observed or not) as uint8 (H, W, 3)."""
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.sim.model, self.image_size, self.image_size)
             # Freed at exit even if close() is never called (else EGL errors print at interpreter teardown).
             weakref.finalize(self, self._renderer.close)
-        # After mj_step the kinematics are those of the last substep's start: refresh them (cheap)
-        # so the wrist camera and the bodies are drawn where the observation says they are.
-        mujoco.mj_kinematics(self.sim.model, self.sim.data)
-        mujoco.mj_camlight(self.sim.model, self.sim.data)
+        self.refresh_kinematics()
         self._renderer.update_scene(self.sim.data, camera=self._camera_ids[camera])
         return self._renderer.render()
 

@@ -18,6 +18,7 @@ class TrainStats:
         self.sums: dict[str, float] = defaultdict(float)
         self.counts: dict[str, int] = defaultdict(int)
         self.episodes: list[bool] = []
+        self.demo_start_episodes: list[bool] = []  # episodes started from a demo state (demo_reset_ratio)
         self.behaviour: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])  # key -> [sum, count]
 
     def add_update(self, info: dict[str, float]) -> None:
@@ -33,9 +34,10 @@ class TrainStats:
             self.behaviour[key][0] += float(value)
             self.behaviour[key][1] += 1
 
-    def add_episode(self, success: bool) -> None:
-        """A finished online episode of the behaviour policy (exploration noise included)."""
-        self.episodes.append(bool(success))
+    def add_episode(self, success: bool, from_demo: bool = False) -> None:
+        """A finished online episode of the behaviour policy (exploration noise included); one that started
+        from a demo state (``from_demo``) is counted apart: its success says less about the policy."""
+        (self.demo_start_episodes if from_demo else self.episodes).append(bool(success))
 
     def row(self) -> dict[str, float | int]:
         """``train_<metric>`` means, ``explore_<metric>`` means of the behaviour reports, ``explore_episodes``
@@ -46,6 +48,9 @@ class TrainStats:
         row["explore_episodes"] = len(self.episodes)
         if self.episodes:
             row["explore_success"] = sum(self.episodes) / len(self.episodes)
+        if self.demo_start_episodes:  # (only runs with demo resets have these columns)
+            row["explore_demo_start_episodes"] = len(self.demo_start_episodes)
+            row["explore_demo_start_success"] = sum(self.demo_start_episodes) / len(self.demo_start_episodes)
         self.reset()
         return row
 
@@ -55,6 +60,7 @@ class TrainStats:
             "sums": dict(self.sums),
             "counts": dict(self.counts),
             "episodes": list(self.episodes),
+            "demo_start_episodes": list(self.demo_start_episodes),
             "behaviour": {k: list(v) for k, v in self.behaviour.items()},
         }
 
@@ -63,4 +69,5 @@ class TrainStats:
         self.sums.update(state["sums"])
         self.counts.update(state["counts"])
         self.episodes.extend(state["episodes"])
+        self.demo_start_episodes.extend(state.get("demo_start_episodes", []))  # older: none
         self.behaviour.update({k: list(v) for k, v in state.get("behaviour", {}).items()})  # older: none

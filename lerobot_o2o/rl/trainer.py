@@ -88,6 +88,12 @@ class TrainConfig:
     # symmetric sampling). None = uniform over the buffer (the paper), where 490 demo transitions are
     # soon a small minority.
     demo_ratio: float | None = 0.5
+    # Sim-only (a real robot cannot be put into a demo's state), off by default: the share of online
+    # training episodes that start from a state along a demo, drawn uniformly over the demos' frames
+    # (Nair et al. 2018's resets to demo states), so exploration also starts past the stages the policy
+    # cannot reach yet. The demos are replayed from their recorded reset seeds (envs/demo_states.py).
+    # Evaluations always start from the env's own resets. 0 = the paper.
+    demo_reset_ratio: float = 0.0
     # Deviation (experimental, off by default): for this many online steps after the offline phase only the
     # critics learn (the actor and the targets stay), so the critic sees the policy's own states before the
     # actor follows its action-gradient. 0 = the paper.
@@ -155,6 +161,8 @@ class TrainConfig:
                 raise ValueError(f"--{name}={value}: use {low} or more")
         if self.demo_ratio is not None and not 0.0 <= self.demo_ratio <= 1.0:
             raise ValueError(f"--demo_ratio={self.demo_ratio}: a fraction in [0, 1], or null (uniform)")
+        if not 0.0 <= self.demo_reset_ratio <= 1.0:
+            raise ValueError(f"--demo_reset_ratio={self.demo_reset_ratio}: a fraction in [0, 1]")
 
 
 def _torch_threads(cfg: TrainConfig) -> int:
@@ -255,6 +263,7 @@ class Trainer:
 
         self.dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
         check_dataset_task(self.dataset, cfg.task)  # (data/load.py: one-line errors before any work)
+        self.demo_starts = self._demo_starts()
         pcfg = cfg.policy
         features = dataset_to_policy_features(self.dataset.meta.features)
         if pcfg.uses_pixels:
@@ -335,6 +344,7 @@ class Trainer:
         self.train_stats = TrainStats()  # since the last eval row
         self.current_frame: int | None = None  # the buffer frame of the online env's current observation
         self.resumed_episode: dict[str, Any] | None = None  # from a checkpoint, for run_online
+        self.episode_from_demo = False  # whether the online episode in progress started from a demo state
 
     # -- set-up ----------------------------------------------------------------------------------------
     @staticmethod
@@ -376,6 +386,55 @@ class Trainer:
         return EnvProcess(
             self._env_factory(), num_eval_envs=0 if self.background_eval else self.cfg.eval.episodes // 2
         )
+
+    def _demo_starts(self) -> list[dict[str, np.ndarray]]:
+        """The simulator states along the demos that ``demo_reset_ratio`` starts episodes from (none at 0):
+        each demo replayed from its recorded reset seed, as far as the replay matches the recording."""
+        cfg = self.cfg
+        if not cfg.demo_reset_ratio:
+            return []
+        from lerobot_o2o.envs import O2OFetchEnv
+        from lerobot_o2o.envs.demo_states import replay_states
+
+        meta, hf, name = self.dataset.meta.episodes, self.dataset.hf_dataset, cfg.dataset.repo_id
+        if "seed" not in meta.column_names:
+            raise ConfigError(
+                f"--demo_reset_ratio={cfg.demo_reset_ratio} replays each demo from its reset seed, which "
+                f"dataset {name!r} does not record (the episodes' 'seed' that lerobot-o2o-record writes): "
+                "pass --demo_reset_ratio=0"
+            )
+        episode_index = np.asarray(hf["episode_index"])
+        actions = np.stack(hf["action"]).astype(np.float32)
+        columns = {"agent_pos": "observation.state", "environment_state": "observation.environment_state"}
+        recorded = {k: np.stack(hf[c]) for k, c in columns.items() if c in hf.column_names}
+        env = O2OFetchEnv(cfg.task, obs_type="state", render_mode=None, camera_rig=cfg.camera_rig)
+        starts: list[dict[str, np.ndarray]] = []
+        try:
+            for episode, seed in zip(meta["episode_index"], meta["seed"], strict=True):
+                rows = np.flatnonzero(episode_index == episode)
+                states, deviation = replay_states(
+                    env, int(seed), actions[rows], {k: v[rows] for k, v in recorded.items()}
+                )
+                if not states:
+                    raise ConfigError(
+                        f"demo episode {episode} of dataset {name!r} does not start where its recorded seed "
+                        f"{seed} resets the {cfg.task} env (off by {deviation:.3g}): it was recorded in "
+                        "another simulator or task; pass --demo_reset_ratio=0"
+                    )
+                if len(states) < len(rows):
+                    log.warning(
+                        "demo episode %d: its replay leaves the recording (by %.3g) at frame %d of %d; the "
+                        "states before that are demo starts",
+                        episode,
+                        deviation,
+                        len(states),
+                        len(rows),
+                    )
+                starts += states
+        finally:
+            env.close()
+        log.info("demo starts: %d states along %d demos", len(starts), len(meta))
+        return starts
 
     def _hindsight(self) -> Hindsight | None:
         """HER's relabelling spec from the policy's config (``her_ratio``), rewards from the env's own
@@ -486,10 +545,10 @@ class Trainer:
             obs = self.collector.call("restore", self.resumed_episode["env"])
             self.collector.elapsed_steps = self.resumed_episode["elapsed_steps"]
             current, batch = self.resumed_episode["frame"], self.featurizer.lerobot_batch(obs)
+            self.episode_from_demo = self.resumed_episode.get("from_demo", False)
             self.resumed_episode = None
         else:
-            obs, _ = self.collector.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
-            current, batch = self._insert_frame(obs)
+            current, batch = self._insert_frame(self._start_episode())
         self.current_frame = current
         start, updates_time, eval_seconds_before = time.perf_counter(), 0.0, self.eval_seconds
         env_seconds_before = self.collector.env_seconds
@@ -513,9 +572,8 @@ class Trainer:
                 self.buffer.add_transition(current, action, reward, nxt, terminated)
                 current = nxt
                 if terminated or truncated:
-                    self.train_stats.add_episode(step_info["is_success"])
-                    obs, _ = self.collector.reset(seed=cfg.seed + 10_000_000 + self.env_steps)
-                    current, batch = self._insert_frame(obs)
+                    self.train_stats.add_episode(step_info["is_success"], self.episode_from_demo)
+                    current, batch = self._insert_frame(self._start_episode())
                 self.current_frame = current
                 self.env_steps += 1
                 bar.update(1)
@@ -547,6 +605,16 @@ class Trainer:
                 "env_process": isinstance(self.collector, EnvProcess),
                 "eval_background": self.eval_process is not None,
             }
+
+    def _start_episode(self) -> dict[str, Any]:
+        """Reset the online env (seeded by the env step) and return its observation; with
+        ``demo_reset_ratio`` that share of episodes then goes to a state along a demo."""
+        obs, _ = self.collector.reset(seed=self.cfg.seed + 10_000_000 + self.env_steps)
+        # (no draw without demo starts: a run at 0 takes the random numbers it always took)
+        self.episode_from_demo = bool(self.demo_starts) and self.rng.random() < self.cfg.demo_reset_ratio
+        if self.episode_from_demo:
+            obs = self.collector.call("restore", self.demo_starts[self.rng.integers(len(self.demo_starts))])
+        return obs
 
     def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
         """Store an env observation as a frame; returns its id and its LeRobot batch (the policy acts on it)."""
@@ -637,6 +705,7 @@ class Trainer:
             "env": self.collector.call("snapshot"),
             "elapsed_steps": self.collector.elapsed_steps,
             "frame": self.current_frame,
+            "from_demo": self.episode_from_demo,
         }
 
     def keep_offline_checkpoint(self) -> Path:
