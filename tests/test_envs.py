@@ -316,7 +316,7 @@ def test_the_unmarked_rig_draws_no_goal_and_hindsight_refuses_views_that_show_on
 
 def test_a_demo_replayed_from_its_recorded_seed_gives_its_recorded_states_and_restores_them():
     # PickAndPlace's recording rendered every step, which refreshes the kinematics that the next step's
-    # mocap set-up reads: the replay does the same, so it stays on the recording (without, it drifts ~1 cm)
+    # mocap set-up reads: the replay does the same, so it stays on the recording (without, the block strays up to 2 cm)
     from pathlib import Path
 
     import pyarrow.parquet as pq

@@ -4,7 +4,7 @@ A demo recorded by ``lerobot-o2o-record`` is reproduced by resetting with its re
 its actions: MuJoCo is deterministic. The recording rendered every step, and rendering refreshes the
 kinematics that the next step's mocap set-up reads (:meth:`O2OFetchEnv.refresh_kinematics`), so the
 replay refreshes them too: then it matches the recorded states to the bit on this machine (without it,
-PickAndPlace's replays drift by up to ~1 cm). Each replayed state is checked against the recording, so a
+PickAndPlace's block strays by up to 2 cm). Each replayed state is checked against the recording, so a
 dataset from another simulator, rig or seed fails here instead of starting episodes from wrong states.
 """
 

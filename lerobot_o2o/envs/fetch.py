@@ -229,7 +229,7 @@ class O2OFetchEnv(gym.Env):
         those of the last substep's start; rendering refreshes them, so the wrist camera and the bodies are
         drawn where they are. The next step's mocap set-up reads them too (gymnasium-robotics'
         ``reset_mocap2body_xpos``), so an env that renders moves differently from one
-        that does not (PickAndPlace's block drifts by up to ~1 cm over an episode): a replay of a recorded
+        that does not (a PickAndPlace demo's block strays by up to 2 cm): a replay of a recorded
         (rendered) episode calls this after every step."""
         mujoco.mj_kinematics(self.sim.model, self.sim.data)
         mujoco.mj_camlight(self.sim.model, self.sim.data)
