@@ -2,11 +2,11 @@
 
 import json
 import math
-import os
 from pathlib import Path
 
 import pytest
 from policy_helpers import run_lerobot_eval
+from run_lock_helpers import held_by_another_process
 
 from lerobot_o2o.bench.cells import compose, methods
 from lerobot_o2o.bench.metrics import cell_metrics, summarize
@@ -348,34 +348,27 @@ def test_the_privileged_critic_is_refused_where_it_means_nothing():
         FermSACConfig(encoder_path="enc", privileged_critic=True)
 
 
-def test_a_cell_already_running_is_refused_with_its_lock_named(tmp_path):
+def test_a_cell_already_running_is_refused_with_its_holder_named(tmp_path):
+    from lerobot_o2o.bench.cells import run_cell
+
+    run_dir = tmp_path / "runs" / "reach" / "o2o_state" / "seed0"
+    with held_by_another_process(run_dir) as holder:
+        with pytest.raises(RuntimeError, match=rf"being written by another process \(pid {holder.pid} "):
+            run_cell(
+                "reach", "o2o", 0, "state", results_root=tmp_path / "results", runs_root=tmp_path / "runs"
+            )
+        assert (run_dir.parent / "seed0.lock").exists()  # someone else's lock is left alone
+
+
+def test_a_lock_file_left_by_a_killed_run_is_taken_over(tmp_path):
     from lerobot_o2o.bench.cells import run_cell
 
     lock = tmp_path / "runs" / "reach" / "o2o_state" / "seed0.lock"
     lock.parent.mkdir(parents=True)
-    lock.touch()
-    with pytest.raises(RuntimeError, match=r"already running .*seed0\.lock"):
-        run_cell("reach", "o2o", 0, "state", results_root=tmp_path / "results", runs_root=tmp_path / "runs")
-    assert lock.exists()  # someone else's lock is left alone
-
-
-def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
-    import subprocess
-
-    from lerobot_o2o.bench.cells import run_cell
-
-    gone = subprocess.Popen(["true"])
-    gone.wait()
-    lock = tmp_path / "runs" / "reach" / "o2o_state" / "seed0.lock"
-    lock.parent.mkdir(parents=True)
-    lock.write_text(str(gone.pid))
+    lock.write_text('{"pid": 1, "host": "gone"}')  # a file nobody holds: its writer was killed
     with pytest.raises(ValueError, match="--extend continues a cell that has run"):  # past the lock
         run_cell("reach", "o2o", 0, "state", 2000, tmp_path / "results", tmp_path / "runs", extend=True)
     assert not lock.exists()
-    lock.write_text(str(os.getpid()))  # a live owner: refused, its lock left alone
-    with pytest.raises(RuntimeError, match=r"already running .*seed0\.lock"):
-        run_cell("reach", "o2o", 0, "state", results_root=tmp_path / "results", runs_root=tmp_path / "runs")
-    assert lock.read_text() == str(os.getpid())
 
 
 def test_extending_a_cell_that_never_ran_is_refused_and_leaves_no_lock(tmp_path):

@@ -15,13 +15,13 @@ from __future__ import annotations
 import copy
 import json
 import logging
-import os
 import shutil
 from pathlib import Path
 from typing import Any
 
-from lerobot_o2o.errors import ConfigError, O2OError
+from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
+from lerobot_o2o.utils.run_lock import run_lock
 
 log = logging.getLogger(__name__)
 
@@ -126,54 +126,10 @@ def run_cell(
     cell = cell_name(method, obs)
     run_dir = Path(runs_root) / task / cell / f"seed{seed}"
     run_dir.parent.mkdir(parents=True, exist_ok=True)
-    lock = run_dir.parent / f"seed{seed}.lock"
-    _take_lock(lock, f"{task}/{cell}/seed{seed}")
-    try:
+    with run_lock(run_dir):  # one process per cell: two would resume and overwrite the same run
         return _run_locked(
             task, method, cell, seed, obs, online_steps, run_dir, results_root, extra_args, extend
         )
-    finally:
-        lock.unlink(missing_ok=True)
-
-
-class CellRunningError(O2OError, RuntimeError):
-    """Another process holds the cell's lock (or a killed one left it behind)."""
-
-
-def _take_lock(lock: Path, cell: str) -> None:
-    """One process per cell (two would resume and overwrite the same run): the lock holds its owner's pid,
-    and a lock whose owner is gone (a killed run) is taken over."""
-    running = CellRunningError(
-        f"cell {cell} is already running ({lock} exists); if no process runs it, delete the lock and run again"
-    )
-    try:
-        _create_lock(lock)
-        return
-    except FileExistsError:
-        owner = lock.read_text().strip()
-        if not owner.isdigit() or _alive(int(owner)):
-            raise running from None
-    log.warning("%s: its lock names process %s, which is gone (killed): taking it over", cell, owner)
-    lock.unlink(missing_ok=True)
-    try:
-        _create_lock(lock)
-    except FileExistsError:  # another process took it over first
-        raise running from None
-
-
-def _create_lock(lock: Path) -> None:
-    with lock.open("x") as f:
-        f.write(str(os.getpid()))
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process
-        pass
-    return True
 
 
 def _run_locked(

@@ -50,6 +50,7 @@ from lerobot_o2o.rl.evaluate import evaluate, make_policy_env
 from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 from lerobot_o2o.utils.provenance import provenance
+from lerobot_o2o.utils.run_lock import run_lock
 
 log = logging.getLogger(__name__)
 LOGGED = ("critic_loss", "q_mean", "bc_mse")  # training metrics on the offline progress bar
@@ -829,6 +830,12 @@ def _record_provenance(path: Path, env_step: int) -> None:
 
 
 def train(cfg: TrainConfig) -> Path:
+    """Run (or resume) the run in ``cfg.output_dir``, its one writer while it runs (``utils/run_lock.py``)."""
+    with run_lock(cfg.output_dir):
+        return _train(cfg)
+
+
+def _train(cfg: TrainConfig) -> Path:
     out = Path(cfg.output_dir)
     cfg.resume = cfg.resume or cfg.extend
     if out.exists() and any(out.iterdir()) and not cfg.resume:
