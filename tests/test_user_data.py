@@ -25,8 +25,15 @@ SMALL = [
 ]
 
 
-def make_dataset(root: Path, with_reward: bool = True, env_state_dim: int = 6, task: str = "my reach demos"):
-    """Two 30-frame episodes of a proportional controller toward the goal, in LeRobot's own format."""
+def make_dataset(
+    root: Path,
+    with_reward: bool = True,
+    env_state_dim: int = 6,
+    task: str = "my reach demos",
+    bad_action: float | None = None,
+):
+    """Two 30-frame episodes of a proportional controller toward the goal, in LeRobot's own format;
+    ``bad_action``: the recorded dx of episode 1's frame 7 (a NaN, an out-of-range value)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_o2o.envs import O2OFetchEnv
@@ -51,6 +58,8 @@ def make_dataset(root: Path, with_reward: bool = True, env_state_dim: int = 6, t
                 np.float32
             )
             next_obs, reward, *_ = env.step(action)
+            if bad_action is not None and (episode, t) == (1, 7):
+                action = np.r_[bad_action, action[1:]].astype(np.float32)
             frame = {
                 "observation.state": obs["agent_pos"],
                 "observation.environment_state": np.resize(env_state, env_state_dim).astype(np.float32),
@@ -126,6 +135,18 @@ def test_a_dataset_of_another_task_is_refused(tmp_path, capsys):
         tmp_path / "run",
         "observation.environment_state has shape (15,), the reach env gives (6,)",
     )
+
+
+def test_a_dataset_with_a_nan_or_an_out_of_range_action_is_refused_before_any_work(tmp_path, capsys):
+    for value, message in (
+        (
+            np.nan,
+            "action has 1 frame(s) with a non-finite value (first: nan in column 0 at frame 37, episode 1)",
+        ),
+        (3.0, "action leaves Fetch's [-1, 1] (3 in column 0 at frame 37, episode 1)"),
+    ):
+        root = make_dataset(tmp_path / f"bad_{value}", bad_action=value)
+        _fails(capsys, [f"--config_path={RECIPE}", f"--dataset.root={root}"], tmp_path / "run", message)
 
 
 def test_demo_resets_need_the_demos_reset_seeds(user_dataset, tmp_path, capsys):

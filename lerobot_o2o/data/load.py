@@ -126,3 +126,32 @@ def check_env_shapes(dataset, task: str, state_keys: list[str]) -> None:
         raise ConfigError(
             f"dataset {dataset.repo_id!r}: action has shape {action}, Fetch's is (4,) [dx, dy, dz, gripper]"
         )
+
+
+def check_dataset_values(dataset, keys: list[str]) -> None:
+    """One-line errors before any work for numbers that would break training later: a non-finite value in
+    ``action``, ``next.reward`` or any of ``keys`` (the state features read), an action outside Fetch's
+    [-1, 1]. Without this a NaN stops the run at its first updates with a traceback."""
+    import numpy as np
+
+    hf = dataset.hf_dataset
+    episodes = np.asarray(hf["episode_index"])
+    for key in ["action", "next.reward", *keys]:
+        if key not in hf.column_names:
+            continue
+        values = np.stack(hf[key]).astype(np.float64).reshape(len(episodes), -1)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row, column = np.argwhere(bad)[0]
+            raise ConfigError(
+                f"dataset {dataset.repo_id!r}: {key} has {int(bad.any(1).sum())} frame(s) with a non-finite "
+                f"value (first: {values[row, column]} in column {column} at frame {row}, episode "
+                f"{episodes[row]}): fix or drop those episodes and recompute the dataset's statistics"
+            )
+        if key == "action" and np.abs(values).max() > 1.0 + 1e-6:
+            row, column = np.unravel_index(np.abs(values).argmax(), values.shape)
+            raise ConfigError(
+                f"dataset {dataset.repo_id!r}: action leaves Fetch's [-1, 1] ({values[row, column]:.4g} in "
+                f"column {column} at frame {row}, episode {episodes[row]}): scale the actions to [-1, 1] "
+                "(Fetch's action space: [dx, dy, dz] in units of 5 cm per step, then the gripper)"
+            )

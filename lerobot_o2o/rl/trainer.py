@@ -250,6 +250,7 @@ class Trainer:
         from lerobot_o2o.data.load import (
             check_dataset_rig,
             check_dataset_task,
+            check_dataset_values,
             check_env_shapes,
             open_dataset,
         )
@@ -264,7 +265,6 @@ class Trainer:
 
         self.dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
         check_dataset_task(self.dataset, cfg.task)  # (data/load.py: one-line errors before any work)
-        self.demo_starts = self._demo_starts()
         pcfg = cfg.policy
         features = dataset_to_policy_features(self.dataset.meta.features)
         if pcfg.uses_pixels:
@@ -301,6 +301,8 @@ class Trainer:
                     "--policy.encoder_path"
                 )
         check_env_shapes(self.dataset, cfg.task, [k for k in keep if k in STATE_KEYS])
+        check_dataset_values(self.dataset, [k for k in keep if k in STATE_KEYS])
+        self.demo_starts = self._demo_starts()
         pcfg.input_features = {k: features[k] for k in keep}
         pcfg.output_features = {"action": features["action"]}
         cls = policy_class(pcfg)

@@ -69,9 +69,16 @@ class PretrainConfig:
 
 
 def run(cfg: PretrainConfig) -> Path:
+    from lerobot_o2o.utils.run_lock import run_lock
+
+    with run_lock(cfg.output_dir):  # one writer per output folder
+        return _run(cfg)
+
+
+def _run(cfg: PretrainConfig) -> Path:
     import torch
 
-    from lerobot_o2o.data.load import dataset_camera_rig, open_dataset
+    from lerobot_o2o.data.load import check_dataset_values, dataset_camera_rig, open_dataset
     from lerobot_o2o.encoders.dataset import load_frames
     from lerobot_o2o.encoders.hindsight import hindsight_blocks, hindsight_goals
     from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
@@ -79,6 +86,13 @@ def run(cfg: PretrainConfig) -> Path:
     check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything
     dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
     cfg.curl.camera_rig = dataset_camera_rig(dataset)  # what the frames show; the trainer checks it
+    curl = cfg.curl
+    labels = {  # the columns the label terms read: checked for non-finite values before any work
+        "observation.state": curl.hindsight_goal_weight or curl.hindsight_block_weight,
+        "observation.environment_state": curl.environment_state_weight,
+    }
+    if any(labels.values()) or curl.action_weight:
+        check_dataset_values(dataset, [k for k, used in labels.items() if used])
     frames = load_frames(dataset, cfg.curl.cameras, cfg.curl.image_size)
     actions = None if frames.action is None else torch.from_numpy(frames.action)
     env_state = None if frames.environment_state is None else torch.from_numpy(frames.environment_state)
