@@ -28,6 +28,7 @@ from torch import Tensor, nn
 
 from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
 from lerobot_o2o.errors import ConfigError
+from lerobot_o2o.policies.loading import check_observation, load_weights
 
 if TYPE_CHECKING:
     from lerobot_o2o.policies.batch import Batch
@@ -77,10 +78,10 @@ class FeaturePolicyConfig(PreTrainedConfig):
     # environment_state). Why: every pixel-critic run lost the offline skill within 1000 steps of f = 0, with
     # the encoder frozen or fine-tuned. With this critic on the same frozen features (o2o_privileged_critic,
     # Reach, 3 seeds) no transition evaluation fell below the end of offline, none after it reached 0%, and
-    # 10k ended at 75, 55, 70% (o2o: 27) (README). Training needs the simulator's state, which a real robot
+    # 10k ended at 75, 55, 70% (o2o: 27) (docs/experiments.md). Training needs the simulator's state, which a real robot
     # does not give: a sim-only tool, labelled as such in every result.
     privileged_critic: bool = False
-    # Deviation (found by measurement, README): states are normalised with std floored at this value, in
+    # Deviation (found by measurement, docs/experiments.md): states are normalised with std floored at this value, in
     # the state's own units (metres, metres per step). Ten demos leave some dimensions nearly constant
     # (Reach's closed fingers: std 1e-4 and 0; their velocities 1e-4): with the raw std, physics jitter
     # online became normalised values of ~100 and wrecked the actor and critics off the demo states.
@@ -398,6 +399,19 @@ class FeaturePolicy(PreTrainedPolicy):
         # averages it into the eval log's explore_* columns.
         self.explore_info: dict[str, float] = {}
 
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """LeRobot's weight loading (``from_pretrained``), strict, with a damaged or mismatched file named in
+        one line (``policies/loading.py``)."""
+        from lerobot.utils.device_utils import resolve_safetensors_device
+
+        return load_weights(model, model_file, resolve_safetensors_device(map_location))
+
+    def check_observation(self, batch: dict[str, Tensor]) -> None:
+        """What acting reads has the shapes the policy was trained on (another task's env, another image
+        size: one line saying so, not a traceback from inside the networks)."""
+        check_observation(self.config, batch, [*self.config.camera_keys, *self.config.actor_state_keys])
+
     def _make_encoder(self) -> nn.Module:
         from lerobot_o2o.encoders.config import CurlConfig
         from lerobot_o2o.encoders.features import FrozenEncoder
@@ -528,6 +542,7 @@ class FeaturePolicy(PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor]) -> Tensor:
         self.eval()
+        self.check_observation(batch)
         return self.act(self.observation_features(batch, actor_only=True))
 
     @torch.no_grad()

@@ -104,6 +104,7 @@ class O2OTD3Policy(FeaturePolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor]) -> Tensor:
         self.eval()
+        self.check_observation(batch)
         return self.act(self.observation_features(batch, actor_only=True), self.offline_actor_features(batch))
 
     @property
