@@ -32,3 +32,25 @@ def test_quickstart_never_replaces_an_existing_output_dir_without_overwrite(tmp_
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "already exists: pass --overwrite=true" in err[0]
     assert kept.read_text() == "a user's file"
+
+
+def test_progress_in_a_log_file_is_a_few_plain_lines_and_live_on_a_terminal():
+    import io
+
+    from lerobot_o2o.utils.progress import progress
+
+    log = io.StringIO()
+    for _ in progress(range(5000), desc="online", file=log):
+        pass
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue() and 1 <= len(lines) <= 3, lines  # (one line per 30 s, and the end)
+    assert lines[-1].startswith("online: 100%") and "5000/5000" in lines[-1]
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    live = Terminal()
+    for _ in progress(range(3), desc="online", file=live, mininterval=0):
+        pass
+    assert live.getvalue().count("\r") >= 3  # redrawn in place

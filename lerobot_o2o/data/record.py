@@ -225,13 +225,13 @@ class RecordingFailed(O2OError, RuntimeError):
 
 def _record_episodes(spec: RecordingSpec, env: O2OFetchEnv, expert, dataset: LeRobotDataset):
     """Roll out episodes until ``spec.num_episodes`` are kept; returns (kept episodes, attempts)."""
-    from tqdm import tqdm
+    from lerobot_o2o.utils.progress import progress
 
     description = TASKS[spec.task].description
     max_attempts = spec.max_attempts or 3 * spec.num_episodes + 10
     kept: list[EpisodeResult] = []
     attempts = 0
-    with tqdm(total=spec.num_episodes, desc=f"record {spec.task}/{spec.mode}", unit="ep") as bar:
+    with progress(total=spec.num_episodes, desc=f"record {spec.task}/{spec.mode}", unit="ep") as bar:
         while len(kept) < spec.num_episodes:
             if attempts >= max_attempts:
                 raise RecordingFailed(

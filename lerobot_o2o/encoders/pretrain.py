@@ -98,8 +98,9 @@ def pretrain(
     ``on_log(update, model)`` is called after each log (e.g. to probe the encoder along the way); the model is
     in train mode and must be left unchanged.
     """
-    from tqdm import tqdm
     from tqdm.contrib.logging import logging_redirect_tqdm
+
+    from lerobot_o2o.utils.progress import progress as progress_bar
 
     expected = (config.in_channels, config.image_size, config.image_size)
     if frames.dim() != 4 or tuple(frames.shape[1:]) != expected:
@@ -142,7 +143,7 @@ def pretrain(
     window_loss, window_acc, window_n = 0.0, 0.0, 0
     window_aux = dict.fromkeys((aux.metric for aux in auxiliaries), 0.0)
     start = time.perf_counter()
-    bar = tqdm(range(1, config.updates + 1), desc="curl pretrain", unit="upd", disable=not progress)
+    bar = progress_bar(range(1, config.updates + 1), desc="curl pretrain", unit="upd", disable=not progress)
     with logging_redirect_tqdm():
         for update in bar:
             index = torch.randperm(num_frames, generator=generator, device=dev)[: config.batch_size]

@@ -460,7 +460,7 @@ class Trainer:
 
     def load_demos(self) -> None:
         """Every dataset episode becomes frames and transitions t -> t+1 (the last frame has no successor)."""
-        from tqdm import tqdm
+        from lerobot_o2o.utils.progress import progress
 
         hf = self.dataset.hf_dataset
         episodes = np.asarray(hf["episode_index"])
@@ -468,7 +468,7 @@ class Trainer:
         rewards = np.asarray(hf["next.reward"], dtype=np.float32).reshape(-1)
         keys = list(self.policy.config.input_features)
         pixels = self.policy.config.uses_pixels
-        for ep in tqdm(np.unique(episodes), desc="encode demos", unit="ep"):
+        for ep in progress(np.unique(episodes), desc="encode demos", unit="ep"):
             rows = np.flatnonzero(episodes == ep)
             if pixels:  # decode the episode's images
                 items = [self.dataset[int(i)] for i in rows]
@@ -526,11 +526,11 @@ class Trainer:
         return self.policy.config.offline_steps + self.env_steps if self.env_steps else self.t
 
     def run_offline(self) -> None:
-        from tqdm import tqdm
+        from lerobot_o2o.utils.progress import progress
 
         pcfg = self.policy.config
         desc = f"offline ({getattr(pcfg, 'offline_objective', pcfg.type)})"
-        with tqdm(total=pcfg.offline_steps, initial=self.t, desc=desc, unit="upd") as bar:
+        with progress(total=pcfg.offline_steps, initial=self.t, desc=desc, unit="upd") as bar:
             while self.t < pcfg.offline_steps:
                 info = self.update(self.t + 1)
                 bar.update(1)
@@ -540,7 +540,7 @@ class Trainer:
                     self.save_checkpoint()  # the last one follows the end-of-offline evaluation
 
     def run_online(self) -> None:
-        from tqdm import tqdm
+        from lerobot_o2o.utils.progress import progress
 
         cfg, pcfg = self.cfg, self.policy.config
         first_step = self.env_steps  # > 0 after a resume: throughput counts this process's steps only
@@ -558,7 +558,7 @@ class Trainer:
         if self.eval_due() and not any(r["env_step"] == self.env_steps for r in self.eval_rows):
             # resumed from the checkpoint taken just before a background evaluation: run it (same weights)
             self.evaluate(wait=self.eval_process is None)
-        with tqdm(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
+        with progress(total=cfg.online_steps, initial=self.env_steps, desc="online", unit="step") as bar:
             while self.env_steps < cfg.online_steps:
                 t = pcfg.offline_steps + self.env_steps + 1  # the schedule's clock
                 action = self.featurizer.explore(batch, t, self.rng)[0]
