@@ -31,7 +31,7 @@ class CurlConfig:
     crop_size: int = 84  # square crop fed to the CNN: random during pretraining, centred at inference
     # Random crops (pretraining and RL's augmentation) stay within this many pixels of the centred crop on
     # each axis; None: anywhere in the image (CURL/FERM: up to +-8 px for 100 -> 84). A crop-invariant
-    # encoder cannot tell a gripper moved by a few pixels from a shifted crop; see the README's probe.
+    # encoder cannot tell a gripper moved by a few pixels from a shifted crop; see docs/experiments.md, "What do the frozen CURL features hold?".
     max_shift: int | None = None
     # -- architecture (FERM/CURL PixelEncoder) --------------------------------------------------------
     # "stacked": the views' RGB channels are stacked into one 3V-channel image, one CNN (FERM; 2.5 ms per
@@ -49,7 +49,7 @@ class CurlConfig:
     # How the last feature map becomes the state. "flatten": FERM/CURL's Linear over the whole map.
     # "spatial_softmax": a 1x1 conv to `num_keypoints` maps, a softmax over each map's pixels and its expected
     # (x, y) (Levine et al. 2016), then the Linear + LayerNorm: positions stay linear in the features, which the
-    # flattened readout's contrastive training loses (README "Pixel-representation experiments").
+    # flattened readout's contrastive training loses (docs/experiments.md, "What do the frozen CURL features hold?").
     readout: str = "flatten"
     num_keypoints: int = 64  # spatial_softmax only: keypoints, each giving 2 coordinates to the Linear layer
     # Run the network under bfloat16 autocast (weights stay float32; LayerNorm and the output are float32):
@@ -72,13 +72,13 @@ class CurlConfig:
     # Weight of an auxiliary loss beside InfoNCE: a linear head predicts the dataset's action at each frame
     # from its query features (MSE). 0: plain CURL (the paper). > 0: the features must hold what the
     # demonstrator's action depends on (in Reach: the goal relative to the gripper), which CURL alone drops
-    # (README "Pixel-representation experiments"). Uses the demos' actions, which the offline phase clones anyway.
+    # (docs/experiments.md, "What do the frozen CURL features hold?"). Uses the demos' actions, which the offline phase clones anyway.
     action_weight: float = 0.0
     # Weight of a supervised auxiliary beside InfoNCE, **sim only**: a linear head predicts the dataset's
     # observation.environment_state (block xyz, goal xyz; each coordinate standardised) from the query features
     # (MSE). The labels come from the simulator, so this is a sim-to-real-style deviation from the paper: the
     # policy trained on such an encoder still acts from pixels and robot state alone. 0: plain CURL (the paper).
-    # It asks the features for the goal, which CURL alone does not (README "A sim-supervised encoder").
+    # It asks the features for the goal, which CURL alone does not (docs/experiments.md, "A sim-supervised encoder").
     environment_state_weight: float = 0.0
     # Weight of a label-free auxiliary beside InfoNCE (a spatial autoencoder's objective, Finn et al. 2016): a
     # linear head reconstructs the global view -- the fixed camera, whose pixels map to the world -- at half

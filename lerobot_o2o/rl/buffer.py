@@ -2,7 +2,7 @@
 
 An observation is stored once, as a *frame*: ``K`` feature vectors (the frozen encoder's output for ``K``
 random crops of the images, drawn when the frame is inserted — or ``K = 1`` for state observations) plus the
-normalised low-dimensional state. A transition refers to two frames (observation, next observation), so
+raw low-dimensional state. A transition refers to two frames (observation, next observation), so
 each env step adds one frame, not two. Sampling picks a crop independently for the observation and the
 next observation, which is DrQ/CURL's random-crop augmentation without running the CNN on every update.
 

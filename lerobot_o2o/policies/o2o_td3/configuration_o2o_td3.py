@@ -98,14 +98,14 @@ class O2OTD3Config(FeaturePolicyConfig):
     # -- TD3+BC and the schedule ---------------------------------------------------------------------
     # TD3+BC: lambda = alpha / mean|Q|. Deviation: 1.5, not TD3+BC's 2.5. On Reach (state, with the anchor and
     # random actions, evaluated every 500 steps) alpha 2.5 lost 10-20 points inside the transition on all 3
-    # seeds, 1.5 lost 5, 5 and 25, 1.0 lost 5 and 5 but dipped deepest at f = 0 (README, handover_sweep/).
+    # seeds, 1.5 lost 5, 5 and 25, 1.0 lost 5 and 5 but dipped deepest at f = 0 (docs/experiments.md, handover_sweep/).
     alpha: float = 1.5
     # Experimental (benchmarks/offline_phase.py): the offline phase's alpha; None = alpha throughout (the
     # paper). 0 clones the demos offline while the critics learn their values; the Q term starts at the
     # hand-over. With actor_recorded_goals the offline actor's objective is then pure BC's (PickAndPlace, 3
     # seeds x 100 episodes: 38/51/47%, pure BC 53/48/48%, the recipe 45/41/42%).
     offline_alpha: float | None = None
-    # Deviation (measured: benchmarks/offline_phase.py, README): a floor on mean|Q| in lambda. With 10
+    # Deviation (measured: benchmarks/offline_phase.py, docs/experiments.md): a floor on mean|Q| in lambda. With 10
     # sparse-reward demos the critic's |Q| stays ~0.3-2 for thousands of updates, lambda = 2.5 / mean|Q|
     # becomes large and the actor follows the critic's extrapolation off the data: the paper's TD3+BC ended
     # the offline phase at 0% on Reach where pure BC reached 15-35%. Floored at 10 (lambda <= 0.25) it
@@ -116,7 +116,7 @@ class O2OTD3Config(FeaturePolicyConfig):
     clip_td_target: bool = True
     # Deviation: the BC term pulls towards the *demonstrations'* actions only. Over the whole buffer
     # (the paper's E_B), once online data outnumbers the 490 demo transitions the BC term mostly pulls the
-    # actor towards its own past actions, and the hand-over lost the offline skill (README).
+    # actor towards its own past actions, and the hand-over lost the offline skill (docs/experiments.md).
     bc_on_demos_only: bool = True
     # Deviation (measured: experiments/handover_probe.py): online, the BC term also covers the batch's online
     # transitions, with the *end-of-offline actor's* action (kept frozen) as the target; demo transitions

@@ -1,7 +1,8 @@
-"""The offline → online schedule of O2O-TD3 (PAPER.md): one object, read in exactly two places.
+"""The offline → online schedule of O2O-TD3 (PAPER.md): one object; its f(t) weights the actor's BC term,
+its g(t) the exploration noise (the two places marked "the O2O change" in ``modeling_o2o_td3.py``).
 
-``t`` counts training steps: gradient updates in the offline phase, then env steps online (one update per
-env step). With ``N = offline_steps`` and ``D = transition_steps``:
+``t`` counts training steps: gradient updates in the offline phase, then ``N`` + env steps online (whatever
+the updates per env step, so the hand-over is a number of env steps). With ``N = offline_steps`` and ``D = transition_steps``:
 
     bc_weight(t)         = 1 for t <= N,  1 - (t - N) / D for N < t <= N + D,  0 after     (f(t) in the paper)
     exploration_scale(t) = 1 - bc_weight(t): 0 offline, rising to 1 over the same window   (g(t) in the paper)
