@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 export MUJOCO_GL ?= egl
 
-.PHONY: setup quickstart test lint format benchmark table contact-sheets datasets
+.PHONY: setup quickstart test test-fast lint format benchmark table contact-sheets datasets
 
 setup:  ## apt GL packages, .venv (Python 3.12), editable install with dev extras
 	bash scripts/setup.sh
@@ -12,6 +12,9 @@ quickstart: setup  ## set up, then run the main job on the shipped default
 
 test:  ## the whole test suite (pytest exits non-zero when no test ran)
 	$(PY) -m pytest
+
+test-fast:  ## the inner loop: every test not marked slow, stopping at the first failure
+	$(PY) -m pytest -m "not slow" -x -q
 
 lint:
 	.venv/bin/ruff check . && .venv/bin/ruff format --check .

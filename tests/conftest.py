@@ -125,3 +125,14 @@ def make_tiny_lerobot_dataset(tmp_path):
     return lambda name, num_episodes=2: create_tiny_lerobot_dataset(
         tmp_path / name, num_episodes=num_episodes
     )
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory):
+    """One small Reach run (trainer_helpers.small_config), shared read-only by the trainer, child-process and
+    LeRobot-CLI tests: copy it before changing it."""
+    from trainer_helpers import small_config
+
+    from lerobot_o2o.rl.trainer import train
+
+    return train(small_config(tmp_path_factory.mktemp("smoke") / "run"))

@@ -1,4 +1,4 @@
-"""Helpers the policy tests share: state-mode features, random feature batches, a lerobot-eval run."""
+"""Helpers the policy tests share: state-mode features and policies, random feature batches, a lerobot-eval run."""
 
 from pathlib import Path
 
@@ -38,3 +38,12 @@ def run_lerobot_eval(policy_path: Path, output_dir: Path, episodes: int, *env_fl
 
     overall = lerobot_eval(policy_path, "reach", output_dir, episodes, extra_args=env_flags)
     assert overall["n_episodes"] == episodes
+
+
+def state_policy(**kwargs):
+    """A freshly initialised (seed 0) state-mode O2O-TD3 policy with ``kwargs`` as config fields."""
+    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    torch.manual_seed(0)
+    return O2OTD3Policy(state_config(O2OTD3Config, **kwargs))

@@ -154,7 +154,7 @@ def test_bad_fine_tuning_configs_are_refused(tmp_path):
 
 
 def test_trainer_fine_tunes_end_to_end_and_the_policy_reloads_with_its_encoder(tmp_path):
-    from test_o2o_td3 import small_config
+    from trainer_helpers import small_config
 
     from lerobot_o2o.rl.trainer import train
 

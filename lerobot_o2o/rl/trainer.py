@@ -24,7 +24,6 @@ import functools
 import json
 import logging
 import math
-import os
 import random
 import shutil
 import time
@@ -51,6 +50,7 @@ from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 from lerobot_o2o.utils.provenance import provenance
 from lerobot_o2o.utils.run_lock import run_lock
+from lerobot_o2o.utils.threads import idle_cores
 
 log = logging.getLogger(__name__)
 LOGGED = ("critic_loss", "q_mean", "bc_mse")  # training metrics on the offline progress bar
@@ -167,54 +167,11 @@ class TrainConfig:
 
 
 def _torch_threads(cfg: TrainConfig) -> int:
-    """``cfg.torch_threads``, or for 0 (auto) 1 from pixels and, from true state, one per usable core
-    that other processes leave idle: a thread more than the idle cores costs far more (spinning threads
-    wait on each other) than one thread less does. Other processes' load is the lower of the last minute's
-    average and the last quarter second's: the average alone still counts a job that just ended for a
-    minute, the instant alone a job that is between two bursts."""
+    """``cfg.torch_threads``, or for 0 (auto) 1 from pixels, where the renderer shares the cores, and from
+    true state one per core that other processes leave idle (``utils/threads.py``)."""
     if cfg.torch_threads:
         return cfg.torch_threads
-    if cfg.policy.encoder_path:
-        return 1
-    cores = len(os.sched_getaffinity(0))
-    # a test run's or a notebook's own load is not another job's
-    others = min(max(0.0, os.getloadavg()[0] - _own_load()), _busy_now())
-    return max(1, min(cores, round(cores - others)))
-
-
-def _busy_now(seconds: float = 0.25) -> float:
-    """Cores other processes kept busy over the next ``seconds`` (machine-wide busy time from
-    ``/proc/stat`` less this process's own); infinite where it cannot be read (the average decides)."""
-
-    def busy_and_total() -> tuple[int, int]:
-        ticks = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-        idle = ticks[3] + (ticks[4] if len(ticks) > 4 else 0)  # idle + iowait
-        return sum(ticks) - idle, sum(ticks)
-
-    try:
-        busy0, total0 = busy_and_total()
-        own0 = time.process_time()
-        time.sleep(seconds)
-        busy1, total1 = busy_and_total()
-        own = time.process_time() - own0
-    except (OSError, ValueError, IndexError):
-        return math.inf
-    elapsed = (total1 - total0) / os.sysconf("SC_CLK_TCK") / max(os.cpu_count() or 1, 1)  # wall seconds
-    if elapsed <= 0:
-        return math.inf
-    return max(0.0, ((busy1 - busy0) / os.sysconf("SC_CLK_TCK") - own) / elapsed)
-
-
-def _own_load() -> float:
-    """This process's share of the 1-minute load average: its busy cores on average since it started,
-    weighted by how much of the average's exponential window (60 s) its lifetime fills."""
-    try:
-        start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
-        uptime = float(Path("/proc/uptime").read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        return 0.0
-    age = max(uptime - start_ticks / os.sysconf("SC_CLK_TCK"), 1.0)
-    return time.process_time() / age * (1.0 - math.exp(-age / 60.0))
+    return 1 if cfg.policy.encoder_path else idle_cores()
 
 
 def _seed_everything(seed: int) -> None:

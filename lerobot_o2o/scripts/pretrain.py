@@ -42,6 +42,9 @@ class PretrainConfig:
     overwrite: bool = False  # replace an existing --output_dir (atomically, once the new one is complete)
     log_every: int = 100  # log loss and contrastive accuracy (averaged over the window) every N updates
     device: str = "cpu"  # cpu | cuda | auto (cuda when available)
+    # torch intra-op threads; 0 = auto: one per core other processes leave idle (utils/threads.py: two
+    # threads beside two busy processes ran 8x slower than one)
+    torch_threads: int = 0
     push_to_hub: bool = False  # upload the output folder to the Hub model repo --repo_id once written
     repo_id: str | None = None  # "<ns>/<name>" model repo for --push_to_hub
     private: bool | None = None  # visibility of a repo the push creates (None: the Hub's default)
@@ -59,6 +62,8 @@ class PretrainConfig:
             raise ConfigError(
                 f"invalid --repo_id={self.repo_id!r}: use '<namespace>/<name>', e.g. me/curl_reach"
             )
+        if self.torch_threads < 0:
+            raise ConfigError(f"torch_threads={self.torch_threads}: pass 0 (auto) or a number of threads")
         if self.log_every < 1:
             raise ConfigError(f"log_every={self.log_every}: pass --log_every=1 or more")
         if self.output_dir is None:
@@ -77,6 +82,10 @@ def run(cfg: PretrainConfig) -> Path:
 
 def _run(cfg: PretrainConfig) -> Path:
     import torch
+
+    from lerobot_o2o.utils.threads import idle_cores
+
+    torch.set_num_threads(cfg.torch_threads or idle_cores())
 
     from lerobot_o2o.data.load import check_dataset_values, dataset_camera_rig, open_dataset
     from lerobot_o2o.encoders.dataset import load_frames
