@@ -4,6 +4,7 @@
         [--work_dir outputs/encoder_probe] [--out benchmarks/results/encoder_probe.json] [--force]
         [--redo_throughput] [--curve reach [--curve_updates 1600 --curve_every 200]]
         [--encoders outputs/encoders/reach_expert outputs/encoders/reach_expert_keypoints ...]
+        [--camera_rig workspace_unmarked] [--cameras global wrist]
 
 For each task the probe is fitted on the frames of the task's two datasets (``<data_dir>/<task>_expert`` and
 ``<task>_non_expert``: the same fitting set for every encoder) and scored on held-out episodes recorded here
@@ -11,11 +12,16 @@ with other seeds (expert at seeds 50000+, non-expert at 60000+, ``--heldout_epis
 ``--work_dir/heldout``). Encoders: CURL pretrained on the expert dataset, on the non-expert dataset, and the
 same network at its random initialisation; each with the three cameras (global, wrist, goal) and without the
 goal-aware view (global, wrist: a separate encoder). Targets: gripper xyz, block xyz (none in Reach), goal xyz,
-finger opening; ridge alpha chosen on an episode-wise validation split (lerobot_o2o.encoders.probe).
+finger opening, goal - gripper, block - gripper; ridge alpha chosen on an episode-wise validation split
+(lerobot_o2o.encoders.probe). The block seen from the gripper is also scored apart on the held-out frames where
+the gripper is within 10 cm of the block (where a grasp is decided) and elsewhere (``split`` in its probe).
 
 ``--encoders`` probes existing encoder folders (any lerobot-o2o-pretrain output) on the same frames of each
 task in ``--tasks``, as cells ``<task>/<--tag>/<folder name>``: the quick check of an encoder variant before
-spending RL runs on it (a Reach probe takes about a minute; an RL cell from pixels 15).
+spending RL runs on it (a Reach probe takes about a minute; an RL cell from pixels 15). ``--camera_rig`` and
+``--cameras`` render the held-out episodes with the encoders' rig and cameras (cameras default to the union of
+the encoders'; with ``--camera_rig``, an encoder or fitting dataset of another rig is refused, since its frames
+show other views). ``--encoders`` skips the throughput timing unless ``--redo_throughput``.
 
 Resumable: every finished cell is written to ``--out`` at once and skipped on the next run (``--force`` redoes
 them); pretrained encoders are kept under ``--work_dir/encoders`` and reused when their update count matches.
@@ -47,7 +53,10 @@ from lerobot_o2o.encoders import CurlConfig, CurlModel, FrozenEncoder
 from lerobot_o2o.encoders.augment import center_crop, random_crop
 from lerobot_o2o.encoders.dataset import Frames, load_frames
 from lerobot_o2o.encoders.pretrain import METRICS_NAME, pretrain, write_output
-from lerobot_o2o.encoders.probe import TARGETS, linear_probe, probe_targets
+from lerobot_o2o.encoders.probe import TARGETS, linear_probe, near_block_split, probe_targets
+from lerobot_o2o.envs import CAMERA_NAMES
+from lerobot_o2o.envs.cameras import DEFAULT_RIG, RIGS
+from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.utils.io import write_json
 
 CAMERA_SETS = {"gsi": ["global", "wrist", "goal"], "no_goal": ["global", "wrist"]}
@@ -55,13 +64,33 @@ ENCODERS = ("expert", "non_expert", "random")
 HELDOUT_SEEDS = {"expert": 50000, "non_expert": 60000}
 
 
-def heldout_root(work_dir: Path, task: str, mode: str, episodes: int, image_size: int = 100) -> Path:
+def heldout_root(
+    work_dir: Path,
+    task: str,
+    mode: str,
+    episodes: int,
+    image_size: int = 100,
+    cameras: list[str] | None = None,
+    camera_rig: str | None = None,
+) -> Path:
+    """The held-out episodes of ``task``/``mode`` (recorded here on first use; the folder name carries the size,
+    and the rig and cameras when given and not the defaults, so each rendering has its own cache)."""
     from lerobot_o2o.data.record import RecordingSpec, record
 
-    root = work_dir / "heldout" / (f"{task}_{mode}" + ("" if image_size == 100 else f"_{image_size}"))
+    cameras = list(CAMERA_NAMES) if cameras is None else list(cameras)
+    name = f"{task}_{mode}" + ("" if image_size == 100 else f"_{image_size}")
+    name += "" if camera_rig in (None, DEFAULT_RIG) else f"_{camera_rig}"
+    name += "" if cameras == list(CAMERA_NAMES) else "_" + "+".join(cameras)
+    root = work_dir / "heldout" / name
     if not (root / "meta" / "info.json").is_file():
         spec = RecordingSpec(
-            task=task, mode=mode, num_episodes=episodes, seed=HELDOUT_SEEDS[mode], image_size=image_size
+            task=task,
+            mode=mode,
+            num_episodes=episodes,
+            seed=HELDOUT_SEEDS[mode],
+            image_size=image_size,
+            cameras=cameras,
+            camera_rig=camera_rig or DEFAULT_RIG,
         )
         record(spec, repo_id=f"lerobot_o2o/{task}_{mode}_heldout", root=root, overwrite=root.exists())
     return root
@@ -111,11 +140,29 @@ def folder_encoder(folder: Path) -> tuple[FrozenEncoder, dict]:
     encoder = FrozenEncoder.from_pretrained(folder)
     metrics_file = folder / METRICS_NAME
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
-    info = {k: metrics.get(k) for k in ("updates", "final_loss", "final_accuracy", "seconds")}
+    info = {
+        k: metrics.get(k) for k in ("updates", "final_loss", "final_accuracy", "seconds", "torch_threads")
+    }
+    data = metrics.get("data", {})
     info.update(
-        folder=str(folder), cameras=list(encoder.cameras), source=metrics.get("data", {}).get("source")
+        folder=str(folder),
+        cameras=list(encoder.cameras),
+        source=data.get("source"),
+        episodes=data.get("episodes"),
+        frames=data.get("frames"),
+        camera_rig=encoder.config.camera_rig,
     )
     return encoder, info
+
+
+def check_rig(what: str, rig: str | None, camera_rig: str | None) -> None:
+    """An encoder or dataset rendered with another rig than the held-out episodes (``camera_rig``; None: not
+    checked) sees other views."""
+    if camera_rig is not None and rig is not None and rig != camera_rig:
+        raise ConfigError(
+            f"{what} was rendered with the {rig!r} camera rig, the held-out episodes with {camera_rig!r}: "
+            f"pass --camera_rig={rig}"
+        )
 
 
 def features(encoder: FrozenEncoder, frames: Frames) -> np.ndarray:
@@ -136,6 +183,7 @@ class ProbeData:
             self.fit.episode_index,
             features(encoder, self.test),
             probe_targets(self.test.state, self.test.environment_state),
+            splits={"object_from_gripper": near_block_split(self.test.state, self.test.environment_state)},
         )
 
     def cell(self, encoder: FrozenEncoder, info: dict, start: float) -> dict:
@@ -151,7 +199,9 @@ class ProbeData:
 
 
 def r2_of(cell: dict) -> dict:
-    return {t: round(cell["probe"][t]["r2"], 3) for t in TARGETS if cell["probe"][t]["r2"] is not None}
+    return {
+        t: round(cell["probe"][t]["r2"], 3) for t in TARGETS if cell["probe"].get(t, {}).get("r2") is not None
+    }
 
 
 def probe_curve(task: str, data: ProbeData, data_dir: Path, work_dir: Path, updates: int, every: int) -> dict:
@@ -249,7 +299,7 @@ def throughput(cameras: list[str], views: str = "stacked", repeats: int = 7) -> 
 
 
 def _r2_text(probe: dict, target: str) -> str:
-    """'-' for a constant target, or one probed before the target existed (goal_from_gripper)."""
+    """'-' for a constant target, or one probed before the target existed (goal_from_gripper, ...)."""
     r2 = probe.get(target, {}).get("r2")
     return "-" if r2 is None else f"{r2:.3f}"
 
@@ -257,8 +307,8 @@ def _r2_text(probe: dict, target: str) -> str:
 def markdown(results: dict) -> str:
     lines = [
         "| task | cameras | encoder | updates | R² gripper | R² block | R² goal | R² fingers | R² goal − gripper "
-        "| final acc |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| R² block − gripper | final acc |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, cell in results["cells"].items():
         task, camset, source = key.split("/")
@@ -290,6 +340,36 @@ def cm_markdown(results: dict, keys: list[str]) -> str:
     return "\n".join(lines)
 
 
+def block_markdown(results: dict, keys: list[str]) -> str:
+    """Held-out RMSE in cm of the block seen from the gripper, near the block (< 10 cm) and elsewhere
+    (Euclidean; x, y, z; and the subset's spread, the RMSE of predicting its mean), with R² of it and of the
+    block, and the goal's Euclidean RMSE and R²."""
+
+    def cm(split: dict | None) -> str:
+        if not split or split.get("rmse") is None:
+            return "-"
+        xyz, spread = (", ".join(f"{100 * v:.1f}" for v in split[k]) for k in ("rmse", "spread"))
+        return f"{100 * split['rmse_euclidean']:.1f} ({xyz}; spread {spread}; {split['frames']} fr)"
+
+    lines = [
+        "| cell | updates | pretrain min | block − gripper RMSE cm, near (x, y, z) | elsewhere (x, y, z) "
+        "| R² block − gripper | R² block | goal RMSE cm | R² goal |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key in keys:
+        cell = results["cells"][key]
+        probe, info = cell["probe"], cell["encoder"]
+        split = probe.get("object_from_gripper", {}).get("split", {})
+        goal = probe["goal_pos"].get("rmse_euclidean")
+        minutes = "-" if info.get("seconds") is None else f"{info['seconds'] / 60:.1f}"
+        lines.append(
+            f"| {key} | {info.get('updates')} | {minutes} | {cm(split.get('near'))} | {cm(split.get('elsewhere'))} | "
+            f"{_r2_text(probe, 'object_from_gripper')} | {_r2_text(probe, 'object_pos')} | "
+            f"{'-' if goal is None else f'{100 * goal:.1f}'} | {_r2_text(probe, 'goal_pos')} |"
+        )
+    return "\n".join(lines)
+
+
 def curves_markdown(curves: dict) -> str:
     lines = []
     for key, curve in curves.items():
@@ -297,8 +377,9 @@ def curves_markdown(curves: dict) -> str:
             f"{key}, held-out R² along one run ({curve['pretrain_seconds']:.0f} s for {curve['updates']} updates, "
             f"probing excluded; load average {curve['load_average_at_start']:.1f} at start):",
             "",
-            "| updates | loss | acc | R² gripper | R² block | R² goal | R² fingers | R² goal − gripper |",
-            "|---|---|---|---|---|---|---|---|",
+            "| updates | loss | acc | R² gripper | R² block | R² goal | R² fingers | R² goal − gripper "
+            "| R² block − gripper |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for row in curve["rows"]:
             r2 = [_r2_text(row, t) for t in TARGETS]
@@ -352,6 +433,20 @@ def main() -> None:
         help="frame size of --encoders and --fit_datasets (held-out episodes are recorded at it)",
     )
     parser.add_argument(
+        "--camera_rig",
+        default=None,
+        choices=sorted(RIGS),
+        help="camera rig the held-out episodes are rendered with (that of --encoders and --fit_datasets, which "
+        f"are checked against it; default: the recorder's, {DEFAULT_RIG!r}, unchecked)",
+    )
+    parser.add_argument(
+        "--cameras",
+        nargs="*",
+        default=None,
+        help="cameras of the fitting and held-out frames (default: the union of --encoders' cameras; all three "
+        "for the pretrained cells)",
+    )
+    parser.add_argument(
         "--redo_throughput", action="store_true", help="re-time throughput (e.g. on a quiet machine)"
     )
     args = parser.parse_args()
@@ -374,32 +469,52 @@ def main() -> None:
         data_dir=str(data_dir),
         heldout={m: f"{args.heldout_episodes} episodes from seed {s}" for m, s in HELDOUT_SEEDS.items()},
     )
+    if args.camera_rig is not None:
+        results["heldout_camera_rig"] = args.camera_rig
     results.setdefault("cells", {})
 
     def save() -> None:
         write_json(out, results)  # atomic: an interrupted run never leaves a half-written file
 
-    if "gsi_per_view" not in results.get("throughput", {}) or args.force or args.redo_throughput:
+    timed = "gsi_per_view" in results.get("throughput", {})
+    if args.redo_throughput or (not args.encoders and (not timed or args.force)):
         results["throughput"] = {name: throughput(cams) for name, cams in CAMERA_SETS.items()}
         results["throughput"]["gsi_per_view"] = throughput(CAMERA_SETS["gsi"], views="per_view", repeats=3)
         save()
         print(json.dumps(results["throughput"], indent=2), flush=True)
 
-    def probe_data(task: str) -> ProbeData:
+    folders = {Path(f): folder_encoder(Path(f)) for f in args.encoders}
+    for folder, (encoder, _) in folders.items():
+        check_rig(f"encoder {folder}", encoder.config.camera_rig, args.camera_rig)
+    if args.cameras is not None:
+        cams = list(args.cameras)
+    elif folders:
+        used = {c for encoder, _ in folders.values() for c in encoder.cameras}
+        cams = [c for c in CAMERA_NAMES if c in used]
+    else:
         cams = CAMERA_SETS["gsi"]
+
+    def probe_data(task: str) -> ProbeData:
+        from lerobot_o2o.data.load import dataset_camera_rig, open_dataset
+
         fit_roots = args.fit_datasets or [data_dir / f"{task}_{m}" for m in HELDOUT_SEEDS]
         size = args.image_size
-        fit = concat([load_frames(Path(root), cams, size) for root in fit_roots])
-        heldout = [heldout_root(work_dir, task, m, args.heldout_episodes, size) for m in HELDOUT_SEEDS]
+        datasets_ = [open_dataset(None, Path(root)) for root in fit_roots]
+        for root, dataset in zip(fit_roots, datasets_, strict=True):
+            check_rig(f"fitting dataset {root}", dataset_camera_rig(dataset), args.camera_rig)
+        fit = concat([load_frames(dataset, cams, size) for dataset in datasets_])
+        heldout = [
+            heldout_root(work_dir, task, m, args.heldout_episodes, size, cams, args.camera_rig)
+            for m in HELDOUT_SEEDS
+        ]
         return ProbeData(fit, concat([load_frames(root, cams, size) for root in heldout]))
 
     if args.encoders:  # only these folders: the quick check of a variant
         keys = []
         for task in args.tasks:
             data = probe_data(task)
-            for folder in map(Path, args.encoders):
+            for folder, (encoder, info) in folders.items():
                 start = time.perf_counter()
-                encoder, info = folder_encoder(folder)
                 key = f"{task}/{args.tag}/{folder.name}"
                 keys.append(key)
                 results["cells"][key] = data.cell(encoder, info, start)
@@ -407,6 +522,7 @@ def main() -> None:
                 print(f"{key}: R² {r2_of(results['cells'][key])}", flush=True)
         print("\n" + markdown(results))
         print("\n" + cm_markdown(results, keys))
+        print("\n" + block_markdown(results, keys))
         return
 
     for task in args.tasks:

@@ -7,6 +7,11 @@ episodes is reported per target group, variance-weighted over its coordinates
 (``1 - sum SSE / sum SST``): a coordinate that barely moves (the block's height in Push) then counts for
 little instead of dominating a plain mean of per-coordinate R². A target with no variance in the test set
 (the block in Reach, which has none) gets ``None``.
+
+Errors are also reported on subsets of the held-out frames (``splits``): for ``object_from_gripper`` (the block
+seen from the gripper) :func:`near_block_split` separates the frames where the gripper is within 10 cm of the
+block, where a grasp is decided and a few cm matter (they include the carry, the block in the hand), from the
+frames farther away. Compare each subset's RMSE with its own ``spread``: near the block it is ~1-3 cm a coordinate.
 """
 
 from __future__ import annotations
@@ -18,7 +23,16 @@ import numpy as np
 from lerobot_o2o.errors import ConfigError
 
 ALPHAS = tuple(10.0 ** np.arange(-3, 5))  # ridge strengths tried (features are standardised, so ~N scale)
-TARGETS = ("gripper_pos", "object_pos", "goal_pos", "finger_width", "goal_from_gripper")
+TARGETS = (
+    "gripper_pos",
+    "object_pos",
+    "goal_pos",
+    "finger_width",
+    "goal_from_gripper",
+    "object_from_gripper",
+)
+# Gripper-block distance under which a frame counts as "near the block" (where a grasp is decided).
+NEAR_BLOCK_M = 0.10
 
 
 def probe_targets(state: np.ndarray, environment_state: np.ndarray) -> dict[str, np.ndarray]:
@@ -26,6 +40,7 @@ def probe_targets(state: np.ndarray, environment_state: np.ndarray) -> dict[str,
     joints (summed: the opening), ``observation.environment_state`` block xyz then goal xyz. ``goal_from_gripper``
     (goal - gripper) is what a Reach policy that is given the gripper's position still needs from pixels; unlike
     the goal, it varies within an episode, so it is estimated from every frame rather than one goal per episode.
+    ``object_from_gripper`` (block - gripper) is likewise what a pick policy needs to reach and grasp the block.
     """
     return {
         "gripper_pos": state[:, 0:3],
@@ -33,6 +48,28 @@ def probe_targets(state: np.ndarray, environment_state: np.ndarray) -> dict[str,
         "goal_pos": environment_state[:, 3:6],
         "finger_width": state[:, 3:5].sum(axis=1, keepdims=True),
         "goal_from_gripper": environment_state[:, 3:6] - state[:, 0:3],
+        "object_from_gripper": environment_state[:, 0:3] - state[:, 0:3],
+    }
+
+
+def near_block_split(
+    state: np.ndarray, environment_state: np.ndarray, threshold: float = NEAR_BLOCK_M
+) -> dict[str, np.ndarray]:
+    """Frame masks by the true gripper-block distance: ``near`` (< ``threshold`` m) and ``elsewhere`` (>=)."""
+    distance = np.linalg.norm(np.asarray(environment_state)[:, 0:3] - np.asarray(state)[:, 0:3], axis=1)
+    return {"near": distance < threshold, "elsewhere": distance >= threshold}
+
+
+def rmse_of(error: np.ndarray) -> dict[str, float | list[float] | int]:
+    """Per-coordinate RMSE, Euclidean RMSE (``sqrt(mean |error|^2)``) and frame count of ``(N, T)`` errors;
+    ``None`` errors for an empty subset."""
+    if not len(error):
+        return {"rmse": None, "rmse_euclidean": None, "frames": 0}
+    error = np.asarray(error, np.float64).reshape(len(error), -1)
+    return {
+        "rmse": np.sqrt((error**2).mean(0)).tolist(),
+        "rmse_euclidean": float(np.sqrt((error**2).sum(1).mean())),
+        "frames": len(error),
     }
 
 
@@ -101,10 +138,13 @@ def linear_probe(
     train_episodes: np.ndarray,
     test_features: np.ndarray,
     test_targets: dict[str, np.ndarray],
+    splits: dict[str, dict[str, np.ndarray]] | None = None,
 ) -> dict[str, dict[str, float | None]]:
     """Per target: ``{"r2": held-out R² (None: constant target), "train_r2": ..., "alpha": chosen,
-    "rmse": held-out RMSE per coordinate, "spread": the held-out targets' std per coordinate}`` (RMSE and
-    spread in the target's unit: metres for positions; the spread is the RMSE of predicting the mean)."""
+    "rmse": held-out RMSE per coordinate, "rmse_euclidean": of the error vector, "spread": the held-out
+    targets' std per coordinate}`` (RMSE and spread in the target's unit: metres for positions; the spread is
+    the RMSE of predicting the mean). ``splits`` (target -> subset name -> boolean mask over the test frames)
+    adds ``"split": {subset: {"rmse", "rmse_euclidean", "frames", "spread"}}`` to those targets."""
     results = {}
     for name, y_train in train_targets.items():
         alpha, _ = select_alpha(train_features, y_train, train_episodes)
@@ -117,6 +157,15 @@ def linear_probe(
             "train_r2": r2_score(y_train, probe.predict(train_features)),
             "alpha": alpha,
             "rmse": np.sqrt((error**2).mean(0)).tolist(),
+            "rmse_euclidean": rmse_of(error)["rmse_euclidean"],
             "spread": y_test.std(0).tolist(),
         }
+        if splits and name in splits:
+            results[name]["split"] = {
+                subset: {
+                    **rmse_of(error[mask]),
+                    "spread": y_test[mask].std(0).tolist() if mask.any() else None,
+                }
+                for subset, mask in splits[name].items()
+            }
     return results
