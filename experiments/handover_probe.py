@@ -81,7 +81,7 @@ def main() -> None:
     def probe() -> dict:
         final, anytime, dist, act_abs, sat, dev, grip_act, width = [], [], [], [], [], [], [], []
         for i in range(cfg.eval.episodes):
-            obs, info = tr.eval_envs[0].reset(seed=cfg.eval.seed + i)
+            obs, info = tr.evals.envs[0].reset(seed=cfg.eval.seed + i)
             hit = False
             for _ in range(MAX_EPISODE_STEPS):
                 batch = tr.featurizer.lerobot_batch(obs)
@@ -92,11 +92,11 @@ def main() -> None:
                 act_abs.append(np.abs(a[:3]).mean())
                 sat.append((np.abs(a[:3]) > 0.95).mean())
                 grip_act.append(abs(a[3]))
-                obs, _, terminated, truncated, info = tr.eval_envs[0].step(a)
+                obs, _, terminated, truncated, info = tr.evals.envs[0].step(a)
                 hit |= bool(info["is_success"])
                 if terminated or truncated:
                     break
-            s = tr.eval_envs[0].unwrapped.state
+            s = tr.evals.envs[0].unwrapped.state
             final.append(bool(info["is_success"]))
             anytime.append(hit)
             dist.append(100 * float(np.linalg.norm(s.gripper_pos - s.goal_pos)))

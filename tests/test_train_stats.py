@@ -4,8 +4,8 @@ import csv
 
 import pytest
 
+from lerobot_o2o.rl.evaluations import write_eval_log
 from lerobot_o2o.rl.train_stats import TrainStats
-from lerobot_o2o.rl.trainer import write_eval_log
 
 
 def test_train_stats_average_each_metric_over_the_updates_that_reported_it_then_restart():

@@ -118,7 +118,7 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
 ):
     import os
 
-    from lerobot_o2o.rl.trainer import _torch_threads
+    from lerobot_o2o.rl.config import torch_threads
     from lerobot_o2o.utils import threads
 
     summary = json.loads((smoke_run / "summary.json").read_text())
@@ -141,14 +141,14 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
         monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
         monkeypatch.setattr(threads, "_own_load", lambda own=own: own)
         monkeypatch.setattr(threads, "_busy_now", lambda now=now: now)
-        assert _torch_threads(state) == expected, (load, own, now)
+        assert torch_threads(state) == expected, (load, own, now)
     monkeypatch.undo()
     assert 0.0 <= threads._busy_now(0.05) <= (os.cpu_count() or 1) + 0.5  # /proc/stat: all of them
     pixels = small_config(tmp_path / "run")
     pixels.policy.encoder_path = "outputs/encoders/reach_expert"
-    assert _torch_threads(pixels) == 1
+    assert torch_threads(pixels) == 1
     pixels.torch_threads = 3
-    assert _torch_threads(pixels) == 3
+    assert torch_threads(pixels) == 3
 
 
 def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tmp_path):

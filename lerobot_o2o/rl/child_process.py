@@ -38,7 +38,8 @@ class ChildProcess:
 
     def exited(self, doing: str) -> RuntimeError:
         """The error for a child that is gone, ``doing`` said where (``"before 'step'"``)."""
-        self._process.join(timeout=5)
+        # a dying interpreter still unwinds after its pipe closes: on a loaded machine that takes seconds
+        self._process.join(timeout=30)
         return RuntimeError(
             f"{self._what} exited {doing} (exit code {self._process.exitcode}; its traceback is above). A "
             "spawned process re-imports the main script: run training from a file or a console script (not "
