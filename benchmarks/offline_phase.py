@@ -15,8 +15,8 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
                 the method's inputs, without hindsight goals: the reference its end of offline must reach)
   method_no_her the method without hindsight relabelling offline (with --method)
   bc_her        pure BC on the method's inputs with its hindsight goals: what cloning relabelled demos does
-  method_actor_recorded     the method with policy.actor_recorded_goals (hindsight goals for the critics only)
-  method_actor_recorded_bc  the same with policy.offline_alpha 0: the actor clones offline, the critics learn
+  method_actor_recorded     the method with policy.trials.actor_recorded_goals (hindsight goals for the critics only)
+  method_actor_recorded_bc  the same with policy.trials.offline_alpha 0: the actor clones offline, the critics learn
   method_bc_actor  the method with policy.separate_bc_actor (IBRL: a pure-BC actor beside the TD3+BC one;
                    the shipped o2o_demo_rl has it: these three are measured with --method o2o_demo_rl_single_actor)
   method_bc_actor_pessimistic  the same, the two actions compared by the min over the critics
@@ -47,11 +47,11 @@ VARIANTS = {
     "method_no_her": {"her_ratio": 0.0},
     "bc_her": {"alpha": 0.0},
     # the method with the actor at the recorded goals (hindsight for the critics only), then also on BC alone
-    "method_actor_recorded": {"actor_recorded_goals": True},
-    "method_actor_recorded_bc": {"actor_recorded_goals": True, "offline_alpha": 0.0},
+    "method_actor_recorded": {"trials.actor_recorded_goals": True},
+    "method_actor_recorded_bc": {"trials.actor_recorded_goals": True, "trials.offline_alpha": 0.0},
     # IBRL's pair: a second actor trained by pure BC beside the TD3+BC one, acting with the better of them
     "method_bc_actor": {"separate_bc_actor": True},
-    "method_bc_actor_pessimistic": {"separate_bc_actor": True, "best_of_actors_pessimistic": True},
+    "method_bc_actor_pessimistic": {"separate_bc_actor": True, "trials.best_of_actors_pessimistic": True},
     # ... the RL action only where the critics' lower bound on its advantage is positive
     "method_bc_actor_margin1": {"separate_bc_actor": True, "best_of_actors_margin": 1.0},
 }
@@ -101,8 +101,8 @@ def run_cell(
     cfg.policy.offline_steps = offline_steps
     cfg.torch_threads = torch_threads
     overrides = VARIANTS[variant] | (PURE_BC if method is not None and variant == "bc" else {})
-    for k, v in overrides.items():
-        setattr(cfg.policy, k, v)
+    for k, v in overrides.items():  # ("trials.x": a field of the experimental switches)
+        setattr(cfg.policy.trials if k.startswith("trials.") else cfg.policy, k.removeprefix("trials."), v)
     run = train(cfg)
     row = json.loads((run / "eval.jsonl").read_text().splitlines()[0])
     shutil.rmtree(out, ignore_errors=True)

@@ -119,11 +119,16 @@ def main() -> None:
     commits = {name: git("rev-parse", getattr(args, name)) for name in ("base", "head")}
     trees = {name: checkout(sha, work_dir) for name, sha in commits.items()}
     report = {"base": commits["base"], "head": commits["head"], "machine": os.uname().machine, "tasks": {}}
+    settings = "_".join(
+        str(getattr(args, k)) for k in ("offline_steps", "online_steps", "eval_every", "eval_episodes")
+    )
     for task in args.tasks:
-        seconds = {
-            name: run(tree, task, work_dir / "runs" / name / task, args) for name, tree in trees.items()
+        runs = {name: work_dir / "runs" / f"{sha[:12]}_{settings}" / task for name, sha in commits.items()}
+        seconds = {  # (a commit's run gives the same bits every time here: made once, then reused)
+            name: "cached" if (out / "policy").is_dir() else run(trees[name], task, out, args)
+            for name, out in runs.items()
         }
-        result = compare(work_dir / "runs" / "base" / task, work_dir / "runs" / "head" / task)
+        result = compare(runs["base"], runs["head"])
         report["tasks"][task] = {**result, "seconds": seconds}
         verdict = "identical" if result["identical"] else f"{len(result['differences'])} differences"
         print(f"{task}: {verdict} ({result['rows']} eval rows, {result['tensors']} tensors)")

@@ -89,6 +89,7 @@ def update_benchmark(repeats: int) -> dict:
     from lerobot.rl.algorithms.sac.configuration_sac import SACAlgorithmConfig
     from lerobot.rl.algorithms.sac.sac_algorithm import SACAlgorithm
 
+    from lerobot_o2o.policies.batch import Batch
     from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
     from lerobot_o2o.policies.ferm_sac.modeling_ferm_sac import FermSACPolicy
     from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
@@ -99,7 +100,7 @@ def update_benchmark(repeats: int) -> dict:
     results = {}
     td3 = O2OTD3Policy(O2OTD3Config(device="cpu", input_features=inputs, output_features=outputs))
     results["o2o_td3 (256-256, policy delay 2)"] = _time(
-        _ours(td3, lambda b: td3.td3_loss(**b, bc_weight=0.5), b), repeats
+        _ours(td3, lambda b: td3.td3_loss(Batch(**b), td3.config.offline_steps + 1), b), repeats
     )
     for hidden in ([256, 256], [1024, 1024]):
         cfg = FermSACConfig(device="cpu", hidden_dims=hidden, input_features=inputs, output_features=outputs)

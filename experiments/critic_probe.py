@@ -46,13 +46,13 @@ def main() -> None:
     mean, raw_std = np.asarray(stats["mean"]), np.asarray(stats["std"])
     floored = np.maximum(raw_std, p.config.state_std_floor)
     raw_states = []
-    obs, _ = tr.eval_envs[0].reset(seed=12345)
+    obs, _ = tr.evals.envs[0].reset(seed=12345)
     for step in range(500):
         batch = tr.featurizer.lerobot_batch(obs)
-        obs, *_, terminated, truncated, _ = tr.eval_envs[0].step(tr.featurizer.act(batch)[0])
+        obs, *_, terminated, truncated, _ = tr.evals.envs[0].step(tr.featurizer.act(batch)[0])
         raw_states.append(obs["agent_pos"])
         if terminated or truncated:
-            obs, _ = tr.eval_envs[0].reset(seed=12345 + step)
+            obs, _ = tr.evals.envs[0].reset(seed=12345 + step)
     raw_states = np.stack(raw_states)
     for name, std in (("raw_std", raw_std), ("floored_std", floored)):
         z = np.abs((raw_states - mean) / (std + 1e-8))
@@ -85,7 +85,7 @@ def main() -> None:
     # 3. gradient norms (online data: the 500 steps above are not in the buffer; a demo-only batch)
     b = buf.sample(256, np.random.default_rng(0), "cpu")
     p.num_updates.fill_(0)  # an actor update
-    loss, _ = p.td3_loss(b.obs, b.action, b.reward, b.next_obs, b.terminal, 1.0, is_demo=b.is_demo)
+    loss, _ = p.td3_loss(b, p.config.offline_steps + 1)  # (the stored features as they are)
     tr.optimizer.zero_grad()
     loss.backward()
     norm = lambda mod: torch.norm(torch.stack([q.grad.norm() for q in mod.parameters()])).item()  # noqa: E731

@@ -5,7 +5,7 @@ Each run folder in ``benchmarks/results/reach/handover_sweep/`` holds a ``lerobo
 
     lerobot-o2o-train --config_path=configs/base/reach_state.json --eval.every=500 --seed=<k> \\
       --output_dir=outputs/exp/<name> --policy.alpha=<a> --policy.anchor_offline_actor=<..> \\
-      --policy.random_action_prob=<p> --policy.conservative_weight=<c> --policy.exploration_noise=<s>
+      --policy.random_action_prob=<p> --policy.trials.conservative_weight=<c> --policy.exploration_noise=<s>
 
 (the values are the table's columns). ``python experiments/handover_table.py`` rewrites the table in that
 folder's README between its markers.
@@ -18,6 +18,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP = ROOT / "benchmarks" / "results" / "reach" / "handover_sweep"
 START, END = "<!-- sweep-table:start -->", "<!-- sweep-table:end -->"
+
+
+def conservative(policy: dict) -> float:
+    """The CQL weight of a run's resolved policy config (a flat field in runs before O2OTrials)."""
+    return policy.get("trials", {}).get("conservative_weight", policy.get("conservative_weight", 0.0))
 
 
 def row(run: Path) -> tuple[tuple, str]:
@@ -35,7 +40,7 @@ def row(run: Path) -> tuple[tuple, str]:
         p["alpha"],
         p.get("anchor_offline_actor", False),
         p.get("random_action_prob", 0.0),
-        p.get("conservative_weight", 0.0),
+        conservative(p),
         p["exploration_noise"],
         cfg["seed"],
     )
@@ -44,7 +49,7 @@ def row(run: Path) -> tuple[tuple, str]:
         f"{p['alpha']:g}",
         "yes" if p.get("anchor_offline_actor") else "no",
         f"{p.get('random_action_prob', 0.0):g}",
-        f"{p.get('conservative_weight', 0.0):g}",
+        f"{conservative(p):g}",
         f"{p['exploration_noise']:g}",
         str(cfg["seed"]),
         f"{100 * m.offline_end_success:.0f}",

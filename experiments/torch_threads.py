@@ -26,6 +26,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 import lerobot_policy_o2o
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+from lerobot_o2o.policies.batch import Batch
 cfg = O2OTD3Config(device="cpu", push_to_hub=False,
     input_features={{"observation.state": PolicyFeature(FeatureType.STATE, (16,))}},
     output_features={{"action": PolicyFeature(FeatureType.ACTION, (4,))}})
@@ -34,7 +35,7 @@ b = dict(obs=torch.randn(256, 16), action=torch.rand(256, 4) * 2 - 1, reward=-to
          next_obs=torch.randn(256, 16), terminal=torch.zeros(256))
 for i in range({updates} + 10):
     if i == 10: t = time.perf_counter()
-    loss, _ = p.td3_loss(**b, bc_weight=1.0); opt.zero_grad(); loss.backward(); opt.step(); p.update()
+    loss, _ = p.td3_loss(Batch(**b), 1); opt.zero_grad(); loss.backward(); opt.step(); p.update()
 print((time.perf_counter() - t) / {updates} * 1000)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -47,3 +47,21 @@ def state_policy(**kwargs):
 
     torch.manual_seed(0)
     return O2OTD3Policy(state_config(O2OTD3Config, **kwargs))
+
+
+def at(policy, phase: str, f: float | None = None) -> int:
+    """A schedule time of ``policy`` in ``phase``: "offline" (t = 1), "transition" (where f(t) = ``f``; by
+    default its first step) or "online" (f(t) = 0)."""
+    n, d = policy.config.offline_steps, policy.config.transition_steps
+    if phase == "offline":
+        return 1
+    if phase == "online":
+        return n + d
+    return n + 1 if f is None else n + round((1.0 - f) * d)
+
+
+def loss_batch(b, **fields):
+    """A feature batch (``policies.batch.Batch``) from :func:`feature_batch`'s dict and further fields."""
+    from lerobot_o2o.policies.batch import Batch
+
+    return Batch(**b, **fields)

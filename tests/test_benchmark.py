@@ -9,8 +9,9 @@ from policy_helpers import run_lerobot_eval
 from run_lock_helpers import held_by_another_process
 
 from lerobot_o2o.bench.cells import compose, methods
+from lerobot_o2o.bench.figures import success_curve
 from lerobot_o2o.bench.metrics import cell_metrics, summarize
-from lerobot_o2o.bench.report import aggregate, load_cells, success_curve, table_markdown
+from lerobot_o2o.bench.report import aggregate, load_cells, table_markdown
 
 
 def rows(successes, every=1000):

@@ -6,38 +6,38 @@ import json
 import numpy as np
 import pytest
 import torch
-from policy_helpers import feature_batch, state_policy
+from policy_helpers import at, feature_batch, loss_batch, state_policy
 from trainer_helpers import small_config
 
 import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
+from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTrials
 from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
 
 
 def test_bc_term_uses_only_demo_transitions_when_asked():
-    policy = state_policy(bc_on_demos_only=True)
+    policy = state_policy(trials=O2OTrials(bc_on_demos_only=True))
     b = feature_batch()
     is_demo = torch.zeros(32, dtype=torch.bool)
     is_demo[:8] = True
     scrambled = {**b, "action": torch.cat([b["action"][:8], -b["action"][8:]])}  # online actions changed
-    _, first = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo)
-    _, second = policy.td3_loss(**scrambled, bc_weight=1.0, is_demo=is_demo)
+    _, first = policy.td3_loss(loss_batch(b, is_demo=is_demo), 1)
+    _, second = policy.td3_loss(loss_batch(scrambled, is_demo=is_demo), 1)
     assert first["bc_mse"] == pytest.approx(second["bc_mse"])
 
 
 def test_actor_recorded_goals_trains_the_actor_at_the_recorded_goals_and_the_critics_at_hindsight_ones():
-    policy = state_policy(bc_q_filter=True, policy_delay=1)
+    policy = state_policy(bc_q_filter=True, policy_delay=1, trials=O2OTrials(actor_recorded_goals=True))
     b = feature_batch()
     recorded = b["obs"].clone()
     recorded[:, -3:] = torch.randn(32, 3)  # the stored goals, where hindsight put others into obs
     is_demo = torch.ones(32, dtype=torch.bool)
-    kwargs = dict(bc_weight=1.0, is_demo=is_demo, after_handover=True)
 
-    def loss(**batch):
+    def loss(batch, **fields):
         torch.manual_seed(1)  # the same target-smoothing noise in every call
-        return policy.td3_loss(**batch, **kwargs)[1]
+        return policy.td3_loss(loss_batch(batch, is_demo=is_demo, **fields), at(policy, "online"))[1]
 
-    hindsight, split = loss(**b), loss(**b, actor_obs=recorded)
-    plain = loss(**{**b, "obs": recorded})  # every input at the recorded goals
+    hindsight, split = loss(b), loss(b, recorded_obs=recorded)
+    plain = loss({**b, "obs": recorded})  # every input at the recorded goals
     assert split["critic_loss"] == pytest.approx(hindsight["critic_loss"])  # the critics: hindsight goals
     for key in ("actor_loss", "bc_mse", "bc_kept", "lambda"):  # the actor and its Q filter: recorded ones
         assert split[key] == pytest.approx(plain[key], rel=1e-5)
@@ -92,25 +92,25 @@ def test_anchor_targets_the_end_of_offline_actor_at_online_states_and_stays_froz
     is_demo = torch.zeros(32, dtype=torch.bool)
     is_demo[:8] = True
     # offline: the anchor plays no part (BC on the demos' actions as without it)
-    _, offline = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo, offline=True)
+    _, offline = policy.td3_loss(loss_batch(b, is_demo=is_demo), at(policy, "offline"))
     assert not policy.anchor_set
     with torch.no_grad():
         pi_end_of_offline = policy.actor(b["obs"]).clone()
     demo_bc = ((pi_end_of_offline[:8] - b["action"][:8]) ** 2).mean()
     assert offline["bc_mse"] == pytest.approx(demo_bc.item(), rel=1e-5)
     # the first online update freezes the current actor as the anchor ...
-    loss, online = policy.td3_loss(**b, bc_weight=1.0, is_demo=is_demo)
+    loss, online = policy.td3_loss(loss_batch(b, is_demo=is_demo), at(policy, "transition"))
     assert policy.anchor_set
     expected = ((pi_end_of_offline[:8] - b["action"][:8]) ** 2).mean(-1).sum() / 32  # online rows: 0
     assert online["bc_mse"] == pytest.approx(expected.item(), rel=1e-5)
     # ... online actions in the batch do not matter (their target is the anchor), demo actions do
     scrambled = {**b, "action": torch.cat([b["action"][:8], -b["action"][8:]])}
-    _, same = policy.td3_loss(**scrambled, bc_weight=1.0, is_demo=is_demo)
+    _, same = policy.td3_loss(loss_batch(scrambled, is_demo=is_demo), at(policy, "transition"))
     assert same["bc_mse"] == pytest.approx(online["bc_mse"], rel=1e-5)
     # training moves the actor, not the anchor; the anchor survives save / load
     opt = policy.make_optimizer()
     for _ in range(20):
-        loss, _ = policy.td3_loss(**b, bc_weight=0.5, is_demo=is_demo)
+        loss, _ = policy.td3_loss(loss_batch(b, is_demo=is_demo), at(policy, "transition", f=0.5))
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -136,14 +136,14 @@ def test_q_filter_keeps_the_bc_term_only_where_the_critic_prefers_the_demo_actio
         )
         sq = ((pi - b["action"]) ** 2).mean(-1)
     assert 0 < prefers_demo.sum() < 64  # a random critic prefers some demo actions, not all
-    _, online = policy.td3_loss(**b, bc_weight=1.0, is_demo=demo, after_handover=True)
+    _, online = policy.td3_loss(loss_batch(b, is_demo=demo), at(policy, "online"))
     assert online["bc_mse"] == pytest.approx((sq * prefers_demo).mean().item(), rel=1e-5)
     assert online["bc_kept"] == pytest.approx(prefers_demo.float().mean().item())  # all 64 are demos
     policy.num_updates.zero_()
-    _, offline = policy.td3_loss(**b, bc_weight=1.0, is_demo=demo, offline=True)
+    _, offline = policy.td3_loss(loss_batch(b, is_demo=demo), at(policy, "offline"))
     assert offline["bc_mse"] == pytest.approx(sq.mean().item(), rel=1e-5)  # offline: no filter
     policy.num_updates.zero_()
-    _, transition = policy.td3_loss(**b, bc_weight=0.5, is_demo=demo)
+    _, transition = policy.td3_loss(loss_batch(b, is_demo=demo), at(policy, "transition", f=0.5))
     assert transition["bc_mse"] == pytest.approx(sq.mean().item(), rel=1e-5)  # in the hand-over: none
     assert (
         policy.schedule_values(policy.config.offline_steps + policy.config.transition_steps)["phase"]
@@ -175,7 +175,7 @@ def test_best_of_actors_acts_and_bootstraps_with_the_action_the_critic_values_mo
     policy.config.exploration_noise = 0.0
     policy.explore(b["obs"], t=policy.config.offline_steps + 100, rng=rng)
     assert policy.explore_info == {"rl_share": pytest.approx((q_off <= q_rl).float().mean().item())}
-    _, info = policy.td3_loss(b["obs"], b["action"], b["reward"], b["next_obs"], b["terminal"], 0.0)
+    _, info = policy.td3_loss(loss_batch(b), at(policy, "online"))
     assert 0.0 < info["target_rl_share"] < 1.0
 
 

@@ -16,7 +16,7 @@ from lerobot_o2o.encoders.model import CameraEncoder, PixelEncoder
 from lerobot_o2o.policies.batch import Batch
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
 from lerobot_o2o.policies.ferm_sac.modeling_ferm_sac import FermSACPolicy
-from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config, O2OTrials
 from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
 
 CAMERAS = ["global", "wrist", "goal"]
@@ -193,7 +193,7 @@ def test_lerobot_train_steps_fine_tune_through_the_target_encoder_for_the_next_f
         "next.reward": -torch.ones(n),
     }
     transitions = policy.lerobot_train_batch(batch)
-    assert transitions["obs"].requires_grad and not transitions["next_obs"].requires_grad
+    assert transitions.obs.requires_grad and not transitions.next_obs.requires_grad
     loss, _ = policy.forward(batch)
     loss.backward()
     assert policy.encoder.encoder.convs[0].weight.grad.abs().sum() > 0
@@ -224,13 +224,19 @@ def test_bf16_autocast_encoder_stays_close_to_float32_and_keeps_the_map_crop_ide
 def test_anchor_frozen_encoder_keeps_the_anchors_targets_when_the_encoder_moves(tmp_path):
     policy = pixel_policy(tmp_path, anchor_frozen_encoder=True, policy_delay=1, offline_steps=10)
     plain = pixel_policy(tmp_path / "plain", policy_delay=1, offline_steps=10)
-    assert plain.encoder_offline is None and plain.anchor_action(replay_batch(plain)) is None
+    assert plain.encoder_offline is None and plain.feature_batch(replay_batch(plain), 20).offline_obs is None
     b = replay_batch(policy)
     b.is_demo[:] = False  # online transitions: the BC target is the anchor's action
     offline_encoder = {k: v.clone() for k, v in policy.encoder.state_dict().items()}
     with torch.no_grad():
         policy.encoder.encoder.fc.weight.mul_(0.5)  # the critic moved the encoder during the offline phase
-    target = policy.anchor_action(b)  # the first online use freezes the current actor and encoder
+
+    def anchor_target(policy=policy):
+        with torch.no_grad():
+            features = policy.feature_batch(b, 20)  # what the anchor reads: the frozen encoder's features
+            return policy.anchor_action(features, features.obs)
+
+    target = anchor_target()  # the first online use freezes the current actor and encoder
     assert policy.anchor_set
     for k, v in policy.encoder_offline.state_dict().items():
         torch.testing.assert_close(v, policy.encoder.state_dict()[k])
@@ -243,7 +249,7 @@ def test_anchor_frozen_encoder_keeps_the_anchors_targets_when_the_encoder_moves(
         optimizer.step()
         policy.update()
     assert not torch.equal(policy.encoder.encoder.fc.weight, policy.encoder_offline.encoder.fc.weight)
-    torch.testing.assert_close(policy.anchor_action(b), target)  # ... and the anchor's targets stay
+    torch.testing.assert_close(anchor_target(), target)  # ... and the anchor's targets stay
     # the BC term measures the actor against exactly those targets
     torch.manual_seed(3)
     obs, _ = policy.replay_observations(b)
@@ -254,7 +260,7 @@ def test_anchor_frozen_encoder_keeps_the_anchors_targets_when_the_encoder_moves(
     # saved with the policy; a checkpoint without the copy (written with the option off) still loads
     policy.save_pretrained(tmp_path / "saved")
     loaded = O2OTD3Policy.from_pretrained(tmp_path / "saved")
-    torch.testing.assert_close(loaded.anchor_action(b), target)
+    torch.testing.assert_close(anchor_target(loaded), target)
     plain.save_pretrained(tmp_path / "plain_saved")
     config = O2OTD3Config.from_pretrained(tmp_path / "plain_saved")
     config.anchor_frozen_encoder = True
@@ -290,9 +296,9 @@ def test_with_ibrl_the_frozen_encoder_is_what_the_bc_actor_reads_when_acting_and
     seen = []
     td3_loss = policy.td3_loss
 
-    def spy(*args, **kwargs):
-        seen.append(kwargs["offline_next_obs"])
-        return td3_loss(*args, **kwargs)
+    def spy(feature_batch, *args, **kwargs):
+        seen.append(feature_batch.offline_next_obs)
+        return td3_loss(feature_batch, *args, **kwargs)
 
     policy.td3_loss = spy
     policy.rl_loss(b, t=20)
@@ -317,12 +323,13 @@ def assert_encoder_learns(policy, learns_at: dict[int, bool]) -> None:
 
 
 def test_finetune_encoder_online_false_stops_the_encoders_training_at_the_end_of_offline(tmp_path):
-    policy = pixel_policy(tmp_path, finetune_encoder_online=False, offline_steps=10)
+    policy = pixel_policy(tmp_path, trials=O2OTrials(finetune_encoder_online=False), offline_steps=10)
     assert_encoder_learns(policy, {10: True, 11: False})  # the last offline update, the first online one
 
 
 def test_freeze_encoder_in_transition_stops_the_encoders_training_only_while_bc_fades(tmp_path):
-    policy = pixel_policy(tmp_path, freeze_encoder_in_transition=True, offline_steps=10, transition_steps=4)
+    trials = O2OTrials(freeze_encoder_in_transition=True)
+    policy = pixel_policy(tmp_path, trials=trials, offline_steps=10, transition_steps=4)
     # the last offline update, the transition (bc_weight 0.75 ... 0.25), then bc_weight 0 and after
     assert_encoder_learns(policy, {10: True, 11: False, 13: False, 14: True, 20: True})
 

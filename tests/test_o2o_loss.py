@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
-from policy_helpers import feature_batch, state_config, state_policy
+from policy_helpers import at, feature_batch, loss_batch, state_config, state_policy
 
 import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
-from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config, O2OTrials
 from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
 
 
@@ -29,12 +29,14 @@ def test_bc_term_vanishes_after_the_transition_and_dominates_before():
     policy = state_policy()
     b = feature_batch()
     other_actions = {**b, "action": -b["action"]}
-    # bc_weight 0 (online): the actor loss does not depend on the dataset's actions
-    _, online = policy.td3_loss(**b, bc_weight=0.0)
-    _, online_other = policy.td3_loss(**other_actions, bc_weight=0.0)
+    # f(t) = 0 (online): the actor loss does not depend on the dataset's actions
+    _, online = policy.td3_loss(loss_batch(b), at(policy, "online"))
+    _, online_other = policy.td3_loss(loss_batch(other_actions), at(policy, "online"))
+    assert online["bc_weight"] == 0.0
     assert online["actor_loss"] == pytest.approx(online_other["actor_loss"])
-    # bc_weight 1 (offline): it does, by exactly the BC term
-    _, offline = policy.td3_loss(**b, bc_weight=1.0)
+    # f(t) = 1 (offline): it does, by exactly the BC term
+    _, offline = policy.td3_loss(loss_batch(b), at(policy, "offline"))
+    assert offline["bc_weight"] == 1.0
     assert offline["actor_loss"] == pytest.approx(online["actor_loss"] + offline["bc_mse"], rel=1e-5)
 
 
@@ -43,24 +45,24 @@ def test_lambda_is_alpha_over_mean_abs_q_with_the_floor():
     b = feature_batch()
     with torch.no_grad():
         q = policy.critic(b["obs"], policy.actor(b["obs"]))[0]
-    _, info = policy.td3_loss(**b, bc_weight=1.0)
+    _, info = policy.td3_loss(loss_batch(b), 1)
     assert info["lambda"] == pytest.approx(2.5 / q.abs().mean().item(), rel=1e-5)
     floored = state_policy(alpha=2.5, q_scale_floor=50.0)
-    _, info = floored.td3_loss(**b, bc_weight=1.0)
+    _, info = floored.td3_loss(loss_batch(b), 1)
     assert info["lambda"] == pytest.approx(2.5 / 50.0)
 
 
 def test_offline_alpha_replaces_alpha_offline_only_and_zero_leaves_pure_bc_beside_learning_critics():
-    policy = state_policy(alpha=2.5, q_scale_floor=0.0, offline_alpha=0.0)
-    b = feature_batch()
-    _, offline = policy.td3_loss(**b, bc_weight=1.0, offline=True)
+    policy = state_policy(alpha=2.5, q_scale_floor=0.0, trials=O2OTrials(offline_alpha=0.0))
+    b = loss_batch(feature_batch())
+    _, offline = policy.td3_loss(b, at(policy, "offline"))
     assert offline["lambda"] == 0.0 and "critic_loss" in offline  # the critics still learn offline
     assert offline["actor_loss"] == pytest.approx(offline["bc_mse"], rel=1e-5)  # the actor: BC alone
-    _, online = policy.td3_loss(**b, bc_weight=1.0, offline=False)
-    _, paper = state_policy(alpha=2.5, q_scale_floor=0.0).td3_loss(**b, bc_weight=1.0, offline=False)
+    _, online = policy.td3_loss(b, at(policy, "transition"))
+    _, paper = state_policy(alpha=2.5, q_scale_floor=0.0).td3_loss(b, at(policy, "transition"))
     assert online["lambda"] > 0 and online["lambda"] == pytest.approx(paper["lambda"])  # then alpha
     with pytest.raises(ValueError, match="offline_alpha=-1"):
-        state_policy(offline_alpha=-1.0)
+        state_policy(trials=O2OTrials(offline_alpha=-1.0))
 
 
 def test_actor_loss_does_not_move_the_critics_and_targets_follow_softly():
@@ -92,7 +94,7 @@ def test_td_targets_are_clipped_to_the_reward_range():
     b["reward"] = torch.zeros_like(b["reward"])
     with torch.no_grad():
         q = policy.critic(b["obs"], b["action"])
-    _, info = policy.td3_loss(**b, bc_weight=1.0)
+    _, info = policy.td3_loss(loss_batch(b), 1)
     # y = clip(0 + 0.9 * 5, -10, 0) = 0: the critic loss is the squared Q, not (Q - 4.5)^2
     expected = (q**2).mean(1).sum()
     assert info["critic_loss"] == pytest.approx(expected.item(), rel=1e-4)
@@ -131,19 +133,19 @@ def test_exploration_is_exactly_the_policy_offline_and_random_actions_follow_the
 
 def test_conservative_gap_is_logsumexp_over_candidates_minus_q_on_the_data_and_pushes_unseen_q_down():
     b = feature_batch()
-    policy = state_policy(conservative_weight=1.0, conservative_actions=0)  # the candidates: pi(s) alone
+    policy = state_policy(trials=O2OTrials(conservative_weight=1.0, conservative_actions=0))  # pi(s) alone
     with torch.no_grad():
         q_pi = policy.critic(b["obs"], policy.actor(b["obs"]))
         q_data = policy.critic(b["obs"], b["action"])
-        gap = policy.conservative_gap(b["obs"], b["action"], None)
+        gap = policy.conservative_gap(loss_batch(b), {})
     expected = sum((qp - qd).mean() for qp, qd in zip(q_pi, q_data, strict=True))
     assert gap.item() == pytest.approx(expected.item(), rel=1e-5)
 
     def unseen_minus_data(weight: float) -> float:
-        policy = state_policy(conservative_weight=weight)
+        policy = state_policy(trials=O2OTrials(conservative_weight=weight))
         opt = policy.make_optimizer()
         for _ in range(100):
-            loss, _ = policy.td3_loss(**b, bc_weight=1.0)
+            loss, _ = policy.td3_loss(loss_batch(b), 1)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -160,7 +162,7 @@ def test_conservative_gap_is_logsumexp_over_candidates_minus_q_on_the_data_and_p
 def test_critic_only_update_leaves_actor_and_targets_alone():
     policy = state_policy()
     b = feature_batch()
-    loss, info = policy.td3_loss(**b, bc_weight=1.0, update_actor=False)
+    loss, info = policy.td3_loss(loss_batch(b), 1, update_actor=False)
     assert "actor_loss" not in info
     loss.backward()
     assert all(p.grad is None for p in policy.actor.parameters())
@@ -175,7 +177,7 @@ def test_bc_offline_objective_trains_only_the_actor_and_syncs_its_target():
     b = feature_batch()
     critic_before = [p.clone() for p in policy.critic.parameters()]
     optim = policy.make_optimizer()
-    loss, info = policy.td3_loss(**b, bc_weight=1.0, offline=True)
+    loss, info = policy.loss(loss_batch(b), at(policy, "offline"))
     optim.zero_grad()
     loss.backward()
     optim.step()
@@ -186,7 +188,7 @@ def test_bc_offline_objective_trains_only_the_actor_and_syncs_its_target():
         torch.equal(a, p)
         for a, p in zip(policy.actor.parameters(), policy.actor_target.parameters(), strict=True)
     )
-    _, online = policy.td3_loss(**b, bc_weight=0.0, offline=False)  # online: plain TD3 again
+    _, online = policy.loss(loss_batch(b), at(policy, "online"))  # online: plain TD3 again
     assert "critic_loss" in online
 
 
@@ -286,7 +288,7 @@ def test_train_and_act_read_the_same_state_features():
 
 
 def test_critic_ensemble_is_independent_networks_in_one_module():
-    from lerobot_o2o.policies.feature_policy import CriticEnsemble
+    from lerobot_o2o.policies.networks import CriticEnsemble
 
     torch.manual_seed(0)
     critic = CriticEnsemble(5, 2, [8, 8], num_critics=4, layer_norm=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from lerobot_o2o.policies.feature_policy import FeaturePolicyConfig
+from lerobot_o2o.policies.feature_config import FeaturePolicyConfig
 from lerobot_o2o.policies.ferm_sac import FermSACConfig
 from lerobot_o2o.policies.o2o_td3 import O2OTD3Config
 

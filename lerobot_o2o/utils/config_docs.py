@@ -43,26 +43,33 @@ SECTIONS = (
     Section(
         2,
         "`lerobot-o2o-train`",
-        "lerobot_o2o.rl.trainer:TrainConfig",
-        "The offline → online trainer (`lerobot_o2o/rl/trainer.py`); also what `--config_path=configs/o2o/*.json` "
+        "lerobot_o2o.rl.config:TrainConfig",
+        "The offline → online trainer (`lerobot_o2o/rl/trainer.py`, its config in `rl/config.py`); also what `--config_path=configs/o2o/*.json` "
         "holds and what a run writes to `train_config.json`.",
     ),
-    Section(3, "`--dataset.*`", "lerobot_o2o.rl.trainer:DatasetConfig", "The demos the run starts from."),
-    Section(3, "`--eval.*`", "lerobot_o2o.rl.trainer:EvalConfig", "The evaluations written to `eval.csv`."),
+    Section(3, "`--dataset.*`", "lerobot_o2o.rl.config:DatasetConfig", "The demos the run starts from."),
+    Section(3, "`--eval.*`", "lerobot_o2o.rl.config:EvalConfig", "The evaluations written to `eval.csv`."),
     Section(
         3,
         "`--policy.*` with `--policy.type=o2o_td3`",
         "lerobot_o2o.policies.o2o_td3.configuration_o2o_td3:O2OTD3Config",
-        "O2O-TD3, the paper's method (the default policy). The observation fields come first (they are "
-        "`FeaturePolicyConfig`'s, shared with `ferm_sac`), then O2O-TD3's own.",
-        bases=("lerobot_o2o.policies.feature_policy:FeaturePolicyConfig",),
+        "O2O-TD3, the paper's method (the default policy). The fields both policies share come first (they "
+        "are `FeaturePolicyConfig`'s: the observation and the TD target), then O2O-TD3's own.",
+        bases=("lerobot_o2o.policies.feature_config:FeaturePolicyConfig",),
+    ),
+    Section(
+        4,
+        "`--policy.trials.*`",
+        "lerobot_o2o.policies.o2o_td3.configuration_o2o_td3:O2OTrials",
+        "Experimental switches of `o2o_td3`, kept for the experiments that measured them "
+        "(`docs/experiments.md`); the defaults are the method.",
     ),
     Section(
         3,
         "`--policy.*` with `--policy.type=ferm_sac`",
         "lerobot_o2o.policies.ferm_sac.configuration_ferm_sac:FermSACConfig",
         "The FERM baseline's SAC. It also takes every observation field of the `o2o_td3` table "
-        "(`FeaturePolicyConfig`: `encoder_path`, `finetune_encoder`, `state_std_floor`, ...), except "
+        "(`FeaturePolicyConfig`: `encoder_path`, `finetune_encoder`, `discount`, `n_step`, ...), except "
         "`privileged_critic`.",
     ),
     Section(

@@ -14,14 +14,13 @@ from dataclasses import dataclass, field
 from lerobot.configs import PreTrainedConfig
 from lerobot.optim.optimizers import AdamConfig
 
-from lerobot_o2o.policies.feature_policy import FeaturePolicyConfig
+from lerobot_o2o.policies.feature_config import FeaturePolicyConfig
 
 
 @PreTrainedConfig.register_subclass("ferm_sac")
 @dataclass
 class FermSACConfig(FeaturePolicyConfig):
     hidden_dims: list[int] = field(default_factory=lambda: [1024, 1024])  # actor and each critic (FERM)
-    discount: float = 0.99  # gamma
     critic_tau: float = 0.01  # critics' target soft-update rate (CURL-SAC)
     actor_update_freq: int = 2  # actor (and temperature) updated every this many critic updates
     target_update_freq: int = 2  # critic targets soft-updated every this many critic updates
@@ -33,12 +32,6 @@ class FermSACConfig(FeaturePolicyConfig):
     target_entropy: float | None = None  # None = -|A|
     log_std_min: float = -10.0  # the actor's log std is squashed into [min, max] (CURL-SAC)
     log_std_max: float = 2.0
-    grad_clip_norm: float = 10.0  # global gradient-norm clip (as O2O-TD3)
-    # Same as O2O-TD3 (a property of the sparse reward, not of the algorithm): clip TD targets to
-    # [r_min, r_max] / (1 - gamma).
-    clip_td_target: bool = True
-    reward_range: tuple[float, float] = (-1.0, 0.0)  # the env's sparse reward (0 at the goal, -1 otherwise)
-    n_step: int = 1  # TD target horizon in lerobot-o2o-train (1 = FERM)
     # SAC updates on the demos before the first env step. FERM has none (0): its demos only seed the buffer.
     offline_steps: int = 0
 

@@ -25,8 +25,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.func import functional_call
 
-from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, adam, mlp, soft_update
+from lerobot_o2o.policies.feature_policy import FeaturePolicy
 from lerobot_o2o.policies.ferm_sac.configuration_ferm_sac import FermSACConfig
+from lerobot_o2o.policies.networks import CriticEnsemble, adam, mlp, soft_update
 
 if TYPE_CHECKING:
     from lerobot_o2o.policies.batch import Batch
@@ -142,7 +143,8 @@ class FermSACPolicy(FeaturePolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """``lerobot-train``'s step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
-        return self.sac_loss(**self.lerobot_train_batch(batch))
+        b = self.lerobot_train_batch(batch)
+        return self.sac_loss(b.obs, b.action, b.reward, b.next_obs, b.terminal, valid=b.valid)
 
     def update(self) -> None:
         """After each optimizer step: count it, soft-update the critic targets every target_update_freq."""

@@ -3,24 +3,22 @@
 The algorithm is TD3+BC (Fujimoto & Gu) with the paper's one change, the schedule (``schedule.py``):
 
     critic:  y = r + gamma * min(Q1', Q2')(s', clip(pi'(s') + clip(noise)))        (clipped double-Q)
-    actor:   - lambda * Q1(s, pi(s)) + bc_weight(t) * (pi(s) - a)^2,  lambda = alpha / mean|Q|
-    collect: a = pi(s) + exploration_scale(t) * N(0, exploration_noise)              (in the trainer)
+    actor:   - lambda * Q1(s, pi(s)) + f(t) * (pi(s) - a)^2,  lambda = alpha / mean|Q|
+    collect: a = pi(s) + g(t) * N(0, exploration_noise)                             (in the trainer)
 
-The anchors' techniques are config fields, each off by default (the paper): a critic ensemble with
-LayerNorm (``num_critics``, ``critic_layer_norm``; RLPD), the Q-filtered BC term (``bc_q_filter``; Nair et
-al.), acting and bootstrapping with the better of the RL and the end-of-offline actor (``best_of_actors``;
-IBRL) and hindsight goals (``her_ratio``, applied by the replay buffer; HER).
-
-``bc_weight`` is 1 offline (TD3+BC), falls linearly to 0 over the transition, then 0 (TD3). Every update —
-``lerobot-train``'s offline steps and ``lerobot-o2o-train``'s offline and online steps — goes through
-:meth:`O2OTD3Policy.td3_loss` on observation *features* (the CURL encoder's output — frozen, the paper's
-way, or fine-tuned by the critic loss — plus the normalised robot state; or the normalised state alone in the
-state-observation mode).
+f(t) (``bc_weight``) is 1 offline (TD3+BC), falls linearly to 0 over the transition, then 0 (TD3); g(t) =
+1 - f(t). Every update, ``lerobot-train``'s offline steps and ``lerobot-o2o-train``'s offline and online
+steps alike, is :meth:`O2OTD3Policy.loss` on a feature batch, whose :meth:`~O2OTD3Policy.td3_loss` is the
+method. The anchors' techniques are config fields, each off by default (the paper): the demo-driven pieces
+(the offline actor, IBRL's actor selection, the anchor, the Q filter) in ``demo_driven.py``, a critic
+ensemble with LayerNorm (``num_critics``, ``critic_layer_norm``; RLPD) and hindsight goals (``her_ratio``,
+applied by the replay buffer; HER).
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -29,14 +27,16 @@ from torch import Tensor, nn
 from torch.func import functional_call
 
 from lerobot_o2o.errors import ConfigError
-from lerobot_o2o.policies.feature_policy import CriticEnsemble, FeaturePolicy, adam, mlp, soft_update
+from lerobot_o2o.policies.feature_policy import FeaturePolicy
+from lerobot_o2o.policies.networks import CriticEnsemble, adam, mlp, soft_update
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+from lerobot_o2o.policies.o2o_td3.demo_driven import DemoDriven
 
 if TYPE_CHECKING:
     from lerobot_o2o.policies.batch import Batch
 
 
-class O2OTD3Policy(FeaturePolicy):
+class O2OTD3Policy(DemoDriven, FeaturePolicy):
     config_class = O2OTD3Config
     name = "o2o_td3"
 
@@ -106,54 +106,6 @@ class O2OTD3Policy(FeaturePolicy):
         self.eval()
         self.check_observation(batch)
         return self.act(self.observation_features(batch, actor_only=True), self.offline_actor_features(batch))
-
-    @property
-    def offline_actor_reads_frozen_encoder(self) -> bool:
-        """With ``anchor_frozen_encoder`` and ``best_of_actors``: IBRL's second actor (the anchor) reads the
-        frozen end-of-offline encoder when acting and in TD targets too, not only in the anchor's loss."""
-        return self.encoder_offline is not None and self.config.best_of_actors and bool(self.anchor_set)
-
-    @torch.no_grad()
-    def offline_actor_features(self, batch: dict[str, Tensor]) -> Tensor | None:
-        """The end-of-offline actor's input on an observation batch through the frozen end-of-offline
-        encoder (centre crop), or None where it reads the policy's own features."""
-        if not self.offline_actor_reads_frozen_encoder:
-            return None
-        return self.observation_features(batch, actor_only=True, encoder=self.encoder_offline)
-
-    @property
-    def uses_best_of_actors(self) -> bool:
-        """best_of_actors once the end-of-offline actor is frozen (until then both actors are one), or
-        throughout with separate_bc_actor (the BC actor is its own from the start)."""
-        return self.config.best_of_actors and (bool(self.anchor_set) or self.config.separate_bc_actor)
-
-    def needs_recorded_goals(self, t: int) -> bool:
-        """Whether the update at schedule time ``t`` reads the batch's recorded goals beside HER's."""
-        cfg = self.config
-        return cfg.actor_recorded_goals or (cfg.separate_bc_actor and self.schedule.phase(t) == "offline")
-
-    def better_of(self, features: Tensor, action: Tensor, offline: Tensor | None = None) -> Tensor:
-        """IBRL's choice: per sample, ``action`` or the end-of-offline actor's (``offline``, or its
-        deterministic action), whichever the critics value more (:meth:`chooses_rl`)."""
-        if offline is None:
-            offline = self.actor_offline(self.actor_input(features))
-        return torch.where(self.chooses_rl(features, action, offline).unsqueeze(-1), action, offline)
-
-    def chooses_rl(self, features: Tensor, action: Tensor, offline: Tensor) -> Tensor:
-        """(B,) bool: where IBRL's choice takes the RL ``action`` over the end-of-offline actor's
-        ``offline``; with ``best_of_actors_margin``, only where the critics' lower bound on its advantage is
-        positive. The critics need their full inputs, so acting with a privileged critic is refused."""
-        if features.shape[-1] != self.obs_dim:
-            raise ValueError(
-                "best_of_actors needs the critics' inputs when acting: not with privileged_critic"
-            )
-        q = self.critic(features.expand(2, *features.shape), torch.stack([action, offline]))
-        if self.config.best_of_actors_margin:
-            advantage = q[:, 0] - q[:, 1]  # (num_critics, B)
-            return advantage.mean(0) - self.config.best_of_actors_margin * advantage.std(0) > 0
-        # pessimistic: the RL actor maximises the critics' estimate, so it lands where they overestimate
-        q = q.min(0).values if self.config.best_of_actors_pessimistic else self.actor_value(q)
-        return q[1] <= q[0]
 
     @property
     def actor_critics(self) -> int | None:
@@ -227,80 +179,137 @@ class O2OTD3Policy(FeaturePolicy):
         """Whether this update trains the actor: TD3's delayed policy update (every ``policy_delay``)."""
         return update_actor and int(self.num_updates) % self.config.policy_delay == 0
 
-    @torch.no_grad()
-    def freeze_anchor(self) -> None:
-        """At the first online update: the end-of-offline actor (and its encoder) become the anchor."""
-        if self.actor_offline is None or self.anchor_set:
-            return
-        if self.config.separate_bc_actor:  # the BC actor is trained: freeze it as it is
-            self.actor_offline.requires_grad_(False)
-        else:
-            self.actor_offline.load_state_dict(self.actor.state_dict())
-        if self.encoder_offline is not None:
-            self.encoder_offline.load_state_dict(self.encoder.state_dict())
-        self.anchor_set.fill_(True)
-
-    @torch.no_grad()
-    def anchor_action(self, b: Batch) -> Tensor | None:
-        """The anchor's action on a replay batch through the frozen end-of-offline encoder (centre crop), or
-        None where the anchor reads the batch's own features (``anchor_frozen_encoder`` off)."""
-        if self.encoder_offline is None:
-            return None
-        self.freeze_anchor()
-        return self.actor_offline(self.actor_input(self.frozen_replay_features(b.obs_frames, b.obs)))
-
-    @torch.no_grad()
-    def frozen_replay_features(self, frames: Tensor, raw_states: Tensor) -> Tensor:
-        """Stored frames and raw states through the frozen end-of-offline encoder (centre crop)."""
-        features = self.encoder_offline.encode_maps(frames, self.config.frozen_conv_layers)
-        return torch.cat([features, self.state_input(raw_states)], dim=-1)
-
+    # -- the update: a replay batch -> a feature batch -> TD3+BC with f(t) -------------------------------
     def rl_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
-        """The trainer's update at schedule time ``t`` on a replay batch."""
+        """``lerobot-o2o-train``'s update at schedule time ``t`` on a replay batch."""
+        return self.loss(self.feature_batch(b, t, update_actor), t, update_actor)
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        """``lerobot-train``'s step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
+        return self.loss(self.lerobot_train_batch(batch), int(self.num_updates) + 1)
+
+    def loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
+        """The update on a feature batch: TD3+BC (:meth:`td3_loss`), and offline the separate BC actor's
+        own loss; or, offline in the BC -> TD3 baseline, BC alone."""
+        offline = self.schedule.phase(t) == "offline"
+        if offline and self.config.offline_objective == "bc":
+            return self.clone_demos(b)
+        loss, info = self.td3_loss(b, t, update_actor)
+        if self.config.separate_bc_actor and offline and self._actor_updated:
+            loss = loss + self.bc_actor_loss(b, info)
+        return loss, info
+
+    def td3_loss(self, b: Batch, t: int, update_actor: bool = True) -> tuple[Tensor, dict[str, float]]:
+        """TD3+BC at schedule time ``t`` on a feature batch: the critics' TD loss and, every ``policy_delay``
+        updates, the actor's, -lambda * Q1(s, pi(s)) + f(t) * BC. ``b.valid`` masks transitions without a real
+        next observation; ``b.discount`` is gamma^k for n-step targets; ``b.recorded_obs``, with
+        ``trials.actor_recorded_goals``, is what the actor reads instead of the hindsight goals."""
+        cfg, offline = self.config, self.schedule.phase(t) == "offline"
+        with torch.no_grad():
+            next_action = self.smoothed(self.actor_target(self.actor_input(b.next_obs)))
+            next_value, extra = self.next_value(b, next_action, offline)
+            y = self.td_target(b.reward, b.terminal, next_value, b.discount)
+        critic_loss, q = self.critic_loss(b.obs, b.action, y, b.valid)
+        info = {
+            "critic_loss": critic_loss.item(),
+            "q_mean": q[0].mean().item(),
+            "bc_weight": self.bc_weight(t),
+        }
+        info |= extra
+        if cfg.trials.conservative_weight:
+            critic_loss = critic_loss + cfg.trials.conservative_weight * self.conservative_gap(b, info)
+        self._actor_updated = self.is_actor_step(update_actor)
+        if not self._actor_updated:
+            return critic_loss, info
+        obs, q_data = b.obs, q.detach()  # Q(s, a_data) for the Q filter: the critic loss's own forward pass
+        if cfg.trials.actor_recorded_goals and b.recorded_obs is not None:
+            obs = b.recorded_obs
+            with torch.no_grad():
+                q_data = self.critic(obs, b.action)
+        obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (FERM/CURL/DrQ)
+        pi = self.actor(self.actor_input(obs))
+        frozen = {k: v.detach() for k, v in self.critic.named_parameters()}  # the actor must not move Q
+        q_pi = self.actor_value(
+            functional_call(self.critic, frozen, (obs, pi), {"first": self.actor_critics})
+        )
+        alpha = cfg.alpha if cfg.trials.offline_alpha is None or not offline else cfg.trials.offline_alpha
+        lam = alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
+        bc, anchor = self.bc_terms(b, obs, pi, q_pi, q_data, t, info)
+        actor_loss = -lam * q_pi.mean() + self.bc_weight(t) * bc  # <- the O2O change: f(t)
+        if anchor is not None:
+            actor_loss = actor_loss + self.anchor_weight(t) * anchor
+            info["anchor_mse"], bc = anchor.item(), bc + anchor
+        if cfg.action_l2:
+            actor_loss = actor_loss + cfg.action_l2 * (pi**2).mean()
+        info |= {"actor_loss": actor_loss.item(), "bc_mse": bc.item(), "lambda": lam}
+        return critic_loss + actor_loss, info
+
+    def next_value(self, b: Batch, next_action: Tensor, offline: bool) -> tuple[Tensor, dict[str, float]]:
+        """V(s') of the TD target: TD3's clipped double Q at the target actor's smoothed action, or online
+        with best_of_actors the better of that and the offline actor's (IBRL); also how often the RL
+        actor's action won."""
+        if offline or not self.uses_best_of_actors:
+            return self.target_value(self.critic_target(b.next_obs, next_action)), {}
+        reads = b.next_obs if b.offline_next_obs is None else b.offline_next_obs
+        offline_action = self.smoothed(self.actor_offline(self.actor_input(reads)))
+        both = self.critic_target(
+            b.next_obs.expand(2, *b.next_obs.shape), torch.stack([next_action, offline_action])
+        )
+        both = self.target_value(both)
+        return both.max(0).values, {"target_rl_share": (both[0] >= both[1]).float().mean().item()}
+
+    def clone_demos(self, b: Batch) -> tuple[Tensor, dict[str, float]]:
+        """The BC -> TD3 baseline's offline phase: the actor clones the demos, the critics wait."""
+        bc = ((self.actor(self.actor_input(b.obs)) - b.action) ** 2).mean()
+        self._actor_updated = False  # the critics and their targets stay at their initialisation
+        self._copy_actor_target = True  # ... the actor's target follows the cloned actor exactly
+        return bc, {"bc_mse": bc.item(), "bc_weight": 1.0}
+
+    def conservative_gap(self, b: Batch, info: dict[str, float]) -> Tensor:
+        """CQL(H)'s gap, all critics: logsumexp of Q over uniform actions and pi(s), minus Q(s, a_data)."""
+        n, (size, d) = self.config.trials.conservative_actions, b.obs.shape
+        with torch.no_grad():
+            uniform = torch.rand(size, n, self.action_dim, device=b.obs.device) * 2 - 1
+            candidates = torch.cat([uniform, self.actor(self.actor_input(b.obs))[:, None]], dim=1)
+        obs = b.obs[:, None].expand(size, n + 1, d).reshape(-1, d)
+        q = self.critic(obs, candidates.reshape(size * (n + 1), -1))
+        gap = (q.view(len(q), size, -1).logsumexp(-1) - self.critic(b.obs, b.action)).sum(0)
+        valid = torch.ones_like(gap) if b.valid is None else b.valid.float()
+        gap = (gap * valid).sum() / valid.sum().clamp(min=1.0)
+        info["conservative_gap"] = gap.item()
+        return gap
+
+    def feature_batch(self, b: Batch, t: int, update_actor: bool = True) -> Batch:
+        """A replay batch's stored features (or, fine-tuning, frames through the encoder, with gradient where
+        it learns at ``t``) as the feature batch the loss reads, with the offline actor's frozen-encoder
+        inputs where ``anchor_frozen_encoder`` needs them."""
         cfg, phase = self.config, self.schedule.phase(t)
-        offline = phase == "offline"
-        finetune = offline or (
-            cfg.finetune_encoder_online and not (cfg.freeze_encoder_in_transition and phase == "transition")
+        trials = cfg.trials
+        finetune = phase == "offline" or (
+            trials.finetune_encoder_online
+            and not (trials.freeze_encoder_in_transition and phase == "transition")
         )
         with torch.set_grad_enabled(torch.is_grad_enabled() and finetune):
             obs, next_obs = self.replay_observations(b)
-        # the actor at the recorded goals: hindsight goals train the critics only
-        recorded = b.recorded_obs is not None and cfg.actor_recorded_goals and b.obs_frames is None
-        loss, info = self.td3_loss(
-            obs,
-            b.action,
-            b.reward,
-            next_obs,
-            b.terminal,
-            self.bc_weight(t),
-            is_demo=b.is_demo,
-            update_actor=update_actor,
-            discount=b.discount,
-            offline=offline,
-            anchor_action=self.anchor_action(b) if self.is_actor_step(update_actor) and not offline else None,
-            offline_next_obs=(
-                self.frozen_replay_features(b.next_frames, b.next_obs)
-                if self.offline_actor_reads_frozen_encoder and not offline
-                else None
-            ),
-            anchor_weight=self.anchor_weight(t),
-            after_handover=phase == "online",
-            actor_obs=self.stored_features(b.recorded_obs) if recorded else None,
+        offline_obs = offline_next_obs = None
+        if self.encoder_offline is not None and phase != "offline" and self.is_actor_step(update_actor):
+            self.freeze_anchor()
+            offline_obs = self.frozen_replay_features(b.obs_frames, b.obs)
+        if self.offline_actor_reads_frozen_encoder and phase != "offline":
+            offline_next_obs = self.frozen_replay_features(b.next_frames, b.next_obs)
+        recorded = (
+            None
+            if b.recorded_obs is None or b.obs_frames is not None
+            else self.stored_features(b.recorded_obs)
         )
-        if cfg.separate_bc_actor and offline and self._actor_updated:
-            stored = b.recorded_obs if b.recorded_obs is not None and b.obs_frames is None else None
-            loss = loss + self.bc_actor_loss(obs if stored is None else self.stored_features(stored), b, info)
-        return loss, info
-
-    def bc_actor_loss(self, obs: Tensor, b: Batch | dict, info: dict[str, float]) -> Tensor:
-        """separate_bc_actor's offline loss, on the actor's update schedule: pure BC (with the action
-        penalty) on the demo samples of ``obs`` (their recorded goals) -- the pure-BC reference's objective."""
-        action, is_demo = (b["action"], b.get("is_demo")) if isinstance(b, dict) else (b.action, b.is_demo)
-        pi = self.actor_offline(self.actor_input(obs.detach()))
-        demo = torch.ones(len(pi), dtype=torch.bool, device=pi.device) if is_demo is None else is_demo
-        bc = (((pi - action) ** 2).mean(-1) * demo.float()).sum() / demo.float().sum().clamp(min=1.0)
-        info["bc_actor_mse"] = bc.item()
-        return bc + self.config.action_l2 * (pi**2).mean()
+        return dataclasses.replace(
+            b,
+            obs=obs,
+            next_obs=next_obs,
+            recorded_obs=recorded,
+            offline_obs=offline_obs,
+            offline_next_obs=offline_next_obs,
+        )
 
     def schedule_values(self, t: int) -> dict[str, float | str]:
         return {
@@ -318,148 +327,6 @@ class O2OTD3Policy(FeaturePolicy):
         if self.config.offline_objective == "td3":
             return 0.0
         return max(self.schedule.bc_weight(t), self.config.bc_weight_floor)
-
-    def td3_loss(
-        self,
-        obs: Tensor,
-        action: Tensor,
-        reward: Tensor,
-        next_obs: Tensor,
-        terminal: Tensor,
-        bc_weight: float,
-        valid: Tensor | None = None,
-        is_demo: Tensor | None = None,
-        update_actor: bool = True,
-        discount: Tensor | None = None,
-        offline: bool = False,
-        anchor_action: Tensor | None = None,
-        anchor_weight: float | None = None,
-        after_handover: bool = False,
-        actor_obs: Tensor | None = None,
-        offline_next_obs: Tensor | None = None,
-    ) -> tuple[Tensor, dict[str, float]]:
-        """Critic loss + (every ``policy_delay`` updates) actor loss, on feature batches.
-
-        ``terminal`` marks true terminal states (no bootstrap); Fetch's time limit is not one. ``valid``
-        masks out transitions without a real next observation (the last frame of a dataset episode).
-        ``is_demo`` marks demo transitions: with ``bc_on_demos_only`` the BC term averages over those alone.
-        ``update_actor=False`` trains the critics alone (the trainer's critic warm-up). ``discount`` (B,)
-        replaces gamma per sample for n-step targets (gamma^k; ``reward`` then sums the k rewards).
-        ``offline`` with ``offline_objective="bc"``: the actor clones the demos and the critics do not learn.
-        ``anchor_action`` (B, A): the anchor's BC target at online transitions when it is not read from ``obs``
-        (:meth:`anchor_action`); ``anchor_weight``: its weight (default ``bc_weight``). ``after_handover``:
-        the transition is over (the phase "online"), where ``bc_q_filter`` applies. ``actor_obs``: what
-        the actor's loss (and the Q filter) reads instead of ``obs`` (``actor_recorded_goals``).
-        ``offline_next_obs``: what the end-of-offline actor reads at the next states in IBRL's TD target
-        instead of ``next_obs`` (``anchor_frozen_encoder``).
-        """
-        cfg = self.config
-        if offline and cfg.offline_objective == "bc":
-            bc = ((self.actor(self.actor_input(obs)) - action) ** 2).mean()
-            self._actor_updated = False  # the critics and their targets stay at their initialisation
-            self._copy_actor_target = True  # ... the actor's target follows the cloned actor exactly
-            return bc, {"bc_mse": bc.item(), "bc_weight": 1.0}
-        with torch.no_grad():
-            next_action = self.smoothed(self.actor_target(self.actor_input(next_obs)))
-            if self.uses_best_of_actors and not offline:
-                # IBRL bootstraps with the better of the two actors' (smoothed) actions
-                reads = next_obs if offline_next_obs is None else offline_next_obs
-                offline_action = self.smoothed(self.actor_offline(self.actor_input(reads)))
-                both = self.critic_target(
-                    next_obs.expand(2, *next_obs.shape), torch.stack([next_action, offline_action])
-                )
-                both = self.target_value(both)
-                next_value = both.max(0).values
-                target_rl_share = (both[0] >= both[1]).float().mean().item()
-            else:
-                next_value = self.target_value(self.critic_target(next_obs, next_action))
-            y = self.td_target(reward, terminal, next_value, discount)
-        critic_loss, q = self.critic_loss(obs, action, y, valid)
-        info = {"critic_loss": critic_loss.item(), "q_mean": q[0].mean().item(), "bc_weight": bc_weight}
-        if self.uses_best_of_actors and not offline:  # how often the RL actor's action made the TD target
-            info["target_rl_share"] = target_rl_share
-        if cfg.conservative_weight:
-            gap = self.conservative_gap(obs, action, valid)
-            critic_loss = critic_loss + cfg.conservative_weight * gap
-            info["conservative_gap"] = gap.item()
-        loss = critic_loss
-
-        self._actor_updated = self.is_actor_step(update_actor)
-        if self._actor_updated:
-            q_data = q.detach()  # Q(s, a_data) for the Q filter: the critic loss's own forward pass
-            if actor_obs is not None:  # actor_recorded_goals: the actor reads the goals as recorded
-                obs = actor_obs
-                with torch.no_grad():
-                    q_data = self.critic(obs, action)
-            obs = obs.detach()  # a fine-tuned encoder learns from the critic alone (FERM/CURL/DrQ)
-            pi = self.actor(self.actor_input(obs))
-            # Q through detached critic weights: the actor loss must not move the critics.
-            frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
-            q_pi = self.actor_value(
-                functional_call(self.critic, frozen, (obs, pi), {"first": self.actor_critics})
-            )
-            alpha = cfg.alpha if cfg.offline_alpha is None or not offline else cfg.offline_alpha
-            lam = alpha / max(q_pi.abs().mean().item(), cfg.q_scale_floor, 1e-6)
-            # The BC term: towards the demos' actions at demo samples (Q-filtered online) and, with the
-            # anchor, towards the frozen end-of-offline actor's at online samples. The anchor fades with
-            # f(t) itself; the demo part never below bc_weight_floor (rl_loss passes both weights).
-            demo = is_demo if is_demo is not None else torch.ones_like(q_pi, dtype=torch.bool)
-            anchored = cfg.anchor_offline_actor and not offline and is_demo is not None
-            target, counted = action, demo if cfg.bc_on_demos_only or anchored else torch.ones_like(demo)
-            if anchored:
-                self.freeze_anchor()  # the first online update: freeze the end-of-offline actor
-                with torch.no_grad():
-                    anchor = (
-                        self.actor_offline(self.actor_input(obs)) if anchor_action is None else anchor_action
-                    )
-                target = torch.where(demo.unsqueeze(-1), action, anchor)
-            # the mean over the samples BC covers (all of the batch with the anchor); the filter below
-            # drops terms, not weight
-            denominator = (torch.ones_like(demo) if anchored else counted).float().sum().clamp(min=1.0)
-            if cfg.bc_q_filter and after_handover:  # Nair et al.: clone a demo only where critics prefer it
-                with torch.no_grad():
-                    counted = counted & (self.actor_value(q_data) > q_pi)
-            sq = ((pi - target) ** 2).mean(dim=-1)
-            bc = (sq * counted.float()).sum() / denominator
-            actor_loss = -lam * q_pi.mean() + bc_weight * bc  # <- the O2O change: bc_weight(t)
-            if anchored:
-                anchor_mse = (sq * (~demo).float()).sum() / denominator
-                actor_loss = actor_loss + (bc_weight if anchor_weight is None else anchor_weight) * anchor_mse
-                info["anchor_mse"] = anchor_mse.item()
-                bc = bc + anchor_mse
-            if cfg.action_l2:
-                actor_loss = actor_loss + cfg.action_l2 * (pi**2).mean()
-            loss = loss + actor_loss
-            info |= {"actor_loss": actor_loss.item(), "bc_mse": bc.item(), "lambda": lam}
-            if cfg.bc_q_filter:  # the share of the demo samples the filter kept
-                info["bc_kept"] = counted.float().sum().item() / demo.float().sum().clamp(min=1.0).item()
-        return loss, info
-
-    def conservative_gap(self, obs: Tensor, action: Tensor, valid: Tensor | None) -> Tensor:
-        """CQL(H)'s gap, both critics: logsumexp of Q over uniform actions and pi(s), minus Q(s, a_data)."""
-        n, (b, d) = self.config.conservative_actions, obs.shape
-        with torch.no_grad():
-            candidates = torch.cat(
-                [
-                    torch.rand(b, n, self.action_dim, device=obs.device) * 2 - 1,
-                    self.actor(self.actor_input(obs))[:, None],
-                ],
-                dim=1,
-            )
-        q = self.critic(obs[:, None].expand(b, n + 1, d).reshape(-1, d), candidates.reshape(b * (n + 1), -1))
-        q_data = self.critic(obs, action)
-        gap = (q.view(len(q), b, -1).logsumexp(-1) - q_data).sum(0)
-        valid = torch.ones_like(gap) if valid is None else valid.float()
-        return (gap * valid).sum() / valid.sum().clamp(min=1.0)
-
-    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
-        """``lerobot-train``'s offline step: the batch holds (o_t, o_t+1) pairs (observation_delta_indices)."""
-        t, inputs = int(self.num_updates) + 1, self.lerobot_train_batch(batch)
-        offline = t <= self.config.offline_steps
-        loss, info = self.td3_loss(**inputs, bc_weight=self.bc_weight(t), offline=offline)
-        if self.config.separate_bc_actor and offline and self._actor_updated:
-            loss = loss + self.bc_actor_loss(inputs["obs"], inputs, info)  # (the dataset holds demos only)
-        return loss, info
 
     def update(self) -> None:
         """After each optimizer step: count it, and soft-update the targets when the actor was updated."""
