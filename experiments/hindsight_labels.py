@@ -1,6 +1,6 @@
 """How close are the hindsight labels to the simulator's true goal and block? One row per dataset.
 
-    python benchmarks/hindsight_labels.py [datasets/reach_expert outputs/datasets/reach_non_expert_64_200 ...]
+    python experiments/hindsight_labels.py [datasets/reach_expert outputs/datasets/reach_non_expert_64_200 ...]
 
 The labels (lerobot_o2o/encoders/hindsight.py) read only the gripper, the fingers, the actions and the
 reward; ``observation.environment_state`` (block xyz, goal xyz) is read here to score them, never by them.
