@@ -60,3 +60,35 @@ def test_the_label_free_pixel_recipe_is_its_benchmark_cell():
     cell = compose("reach", "o2o_demo_rl_frozen_64px_hindsight_utd2", "pixels")
     assert {k for k in set(shipped) | set(cell) if shipped.get(k) != cell.get(k)} == {"output_dir"}
     assert shipped["policy"]["finetune_encoder"] is False
+
+
+@pytest.mark.parametrize(
+    "recipe, cell",
+    [
+        ("reach_state", "reach/o2o_demo_rl_state"),
+        ("push_state", "push/o2o_demo_rl_state"),
+        ("pick_and_place_state", "pick_and_place/o2o_demo_rl_state"),
+        ("reach_hindsight", "reach/o2o_demo_rl_frozen_64px_hindsight_utd2"),
+    ],
+)
+def test_each_shipped_recipe_resolves_to_what_its_committed_cells_ran(recipe, cell):
+    # every field the recipe sets has the value each committed seed of its cell resolved and ran with
+    import json
+
+    shipped = json.loads((CONFIGS / "o2o" / f"{recipe}.json").read_text())
+    seeds = sorted((CONFIGS.parent / "benchmarks" / "results" / cell).glob("seed*/train_config.json"))
+    assert seeds, cell
+    for path in seeds:
+        ran = json.loads(path.read_text())
+        for section in ("policy", "dataset", "eval"):
+            differs = {
+                k for k, v in shipped.get(section, {}).items() if k != "device" and ran[section].get(k) != v
+            }
+            assert not differs, (path.parent.name, section, differs)
+        top = {k for k, v in shipped.items() if not isinstance(v, dict)} - {
+            "output_dir",
+            "online_steps",
+            "seed",
+            "torch_threads",  # the machine's CPU threads (0 = auto), not the method
+        }
+        assert {k for k in top if ran.get(k) != shipped[k]} == set(), path.parent.name
