@@ -10,11 +10,13 @@ setup:  ## apt GL packages, .venv (Python 3.12), editable install with dev extra
 quickstart: setup  ## set up, then run the main job on the shipped default
 	$(PY) -m lerobot_o2o.scripts.quickstart
 
+# Two pytest workers (pytest-xdist): each test process is mostly one busy core; each worker has its own
+# temporary Hub and caches (tests/conftest.py).
 test:  ## the whole test suite (pytest exits non-zero when no test ran)
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2
 
 test-fast:  ## the inner loop: every test not marked slow, stopping at the first failure
-	$(PY) -m pytest -m "not slow" -x -q
+	$(PY) -m pytest -n 2 -m "not slow" -x -q
 
 lint:
 	.venv/bin/ruff check . && .venv/bin/ruff format --check .
