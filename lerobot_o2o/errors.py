@@ -14,6 +14,10 @@ class ConfigError(O2OError, ValueError):
     """A setting, or a dataset or policy that does not fit the config."""
 
 
+class WeightsMismatchError(ConfigError):
+    """A policy folder whose weights do not fit the policy its config.json (or the run) describes."""
+
+
 class InputNotFoundError(O2OError, FileNotFoundError):
     """A dataset, encoder, checkpoint or Hub repo that is not there."""
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from torch import Tensor, nn
 
-from lerobot_o2o.errors import ConfigError
+from lerobot_o2o.errors import ConfigError, WeightsMismatchError
 
 _SIZE_MISMATCH = re.compile(
     r"size mismatch for (\S+): copying a param with shape torch\.Size\(\[(.*?)\]\) from checkpoint, "
@@ -43,7 +43,7 @@ def load_weights(model: nn.Module, model_file: str | Path, device: str) -> nn.Mo
         shapes = "; ".join(
             f"{name}: ({there}) in the file, ({here}) by config.json" for name, there, here in sizes[:2]
         )
-        raise ConfigError(
+        raise WeightsMismatchError(
             f"{model_file} does not fit the policy its config.json describes ({len(sizes)} tensors differ in "
             f"shape, e.g. {shapes}): the folder mixes files of different policies; {fix}"
         ) from None
@@ -52,7 +52,7 @@ def load_weights(model: nn.Module, model_file: str | Path, device: str) -> nn.Mo
             f"missing {missing[:3]}" if missing else "",
             f"unexpected {unexpected[:3]}" if unexpected else "",
         ]
-        raise ConfigError(
+        raise WeightsMismatchError(
             f"{model_file} does not hold the tensors the policy its config.json describes has "
             f"({'; '.join(n for n in named if n)}): the folder mixes files of different policies; {fix}"
         )

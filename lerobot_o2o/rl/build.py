@@ -13,7 +13,7 @@ from lerobot.configs import PreTrainedConfig
 
 from lerobot_o2o.envs.cameras import check_views_hide_goal
 from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
-from lerobot_o2o.errors import ConfigError, InputNotFoundError
+from lerobot_o2o.errors import ConfigError, InputNotFoundError, WeightsMismatchError
 from lerobot_o2o.policies.feature_config import STATE_KEYS
 from lerobot_o2o.rl.buffer import Hindsight
 from lerobot_o2o.rl.collector import EnvProcess, LocalEnv
@@ -104,9 +104,7 @@ def init_policy(cls: type, path: str, pcfg: PreTrainedConfig) -> Any:
         )
     try:
         return cls.from_pretrained(folder, config=pcfg)
-    except (RuntimeError, ConfigError) as error:  # (policies/loading.py names a shape or tensor mismatch)
-        if not any(s in str(error) for s in ("state_dict", "does not fit", "does not hold")):
-            raise
+    except WeightsMismatchError:  # (policies/loading.py: a tensor's shape, or a tensor missing or extra)
         saved = json.loads((folder / "config.json").read_text())
         ours = json.loads(json.dumps(dataclasses.asdict(pcfg), default=str))
         differ = [
