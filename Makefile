@@ -26,7 +26,7 @@ format:
 
 datasets:  ## re-record the shipped datasets (10 episodes per task, expert and non-expert)
 	for task in reach push pick_and_place; do for mode in expert non_expert; do \
-	  $(PY) -m lerobot_o2o.scripts.record --config_path=configs/record/$${task}_$${mode}.json --overwrite=true || exit 1; \
+	  $(PY) -m lerobot_o2o.scripts.record --config_path=configs/data/record/$${task}_$${mode}.json --overwrite=true || exit 1; \
 	done; done
 
 contact-sheets:  ## docs/cameras_<task>.png

@@ -10,7 +10,7 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
   td3bc_floorN  the same with mean|Q| floored at N in lambda (the deviation this project ships)
   o2o           the shipped O2O-TD3 defaults, unchanged (what the o2o benchmark cell's offline phase runs)
   o2o_privileged_critic  the same with policy.privileged_critic (the critics also read the true goal; sim only)
-  method        with --method M: the benchmark cell's own offline phase (configs/methods/ or experiments/M.json on the task's
+  method        with --method M: the benchmark cell's own offline phase (configs/paper/methods/ or trials/M.json on the task's
                 config), and every other variant is applied on top of that config (so ``bc`` is pure BC on
                 the method's inputs, without hindsight goals: the reference its end of offline must reach)
   method_no_her the method without hindsight relabelling offline (with --method)
@@ -126,7 +126,7 @@ def main() -> None:
     parser.add_argument(
         "--method",
         default=None,
-        help="a method (configs/methods/ or configs/experiments/) as the base config",
+        help="a method (configs/paper/methods/ or configs/trials/) as the base config",
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="evaluation episodes per cell")
     parser.add_argument(

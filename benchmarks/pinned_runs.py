@@ -4,7 +4,7 @@
         [--out benchmarks/results/pinned_runs.json] [--work_dir outputs/pinned_runs]
 
 Each commit is checked out in a worktree of its own (``git worktree``; nothing in this checkout changes),
-and each task's shipped recipe (``configs/o2o/<task>_state.json``, or ``--config`` for a layout that moved
+and each task's shipped recipe (``configs/recipes/<task>_state.json``, or ``--config`` for a layout that moved
 it) runs there with the package of that commit (``PYTHONPATH``), on one torch thread, with a budget cut
 to a few minutes: ``--offline_steps`` updates, ``--online_steps`` env steps, an evaluation every
 ``--eval_every`` of ``--eval_episodes`` episodes. Both commits run on this machine one after the other, so

@@ -4,8 +4,8 @@
     python benchmarks/run_cell.py --task pick_and_place --method ferm --seed 0 --obs pixels --online_steps 20000
     python benchmarks/run_cell.py --task reach --method o2o --seed 0 --obs pixels --online_steps 16000 --extend
 
-Methods are configs/methods/*.json and configs/experiments/*.json; a killed cell resumes from its checkpoint when the same command runs
-again; ``--extend`` continues a finished cell to a larger ``--online_steps``. Any further ``--key=value``
+Methods are o2o_demo_rl (the shipped recipe, configs/recipes/), configs/paper/methods/*.json and
+configs/trials/*.json; a killed cell resumes from its checkpoint when the same command runs again; ``--extend`` continues a finished cell to a larger ``--online_steps``. Any further ``--key=value``
 goes to lerobot-o2o-train (e.g. ``--policy.device=cuda``).
 """
 

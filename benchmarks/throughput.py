@@ -146,7 +146,7 @@ def update_benchmark(repeats: int) -> dict:
 
 
 def state_recipe(task: str, online_steps: int, repeats: int) -> dict:
-    """The shipped true-state recipe (configs/o2o/<task>_state.json): one update (IBRL targets, HER batch,
+    """The shipped true-state recipe (configs/recipes/<task>_state.json): one update (IBRL targets, HER batch,
     3x256 LayerNorm twin critics) on the demo buffer, then ``online_steps`` online steps end to end (env
     step, acting, buffer insert, update) and one 20-episode evaluation."""
     import tempfile
@@ -159,7 +159,7 @@ def state_recipe(task: str, online_steps: int, repeats: int) -> dict:
         cfg = draccus.parse(
             TrainConfig,
             args=[
-                f"--config_path={ROOT / 'configs' / 'o2o' / f'{task}_state.json'}",
+                f"--config_path={ROOT / 'configs' / 'recipes' / f'{task}_state.json'}",
                 f"--online_steps={online_steps}",
                 f"--eval.every={10 * online_steps}",
                 f"--checkpoint_every={10 * online_steps}",
@@ -199,7 +199,7 @@ def end_to_end(online_steps: int) -> dict:
     encoder = ROOT / "outputs" / "encoders" / "reach_expert"
     if not encoder.exists():
         raise SystemExit(
-            f"{encoder} is missing: run lerobot-o2o-pretrain --config_path=configs/pretrain/reach.json"
+            f"{encoder} is missing: run lerobot-o2o-pretrain --config_path=configs/data/pretrain/reach.json"
         )
     out = {}
     for name, policy in (
@@ -288,7 +288,9 @@ def collection(online_steps: int, encoders: dict[int, Path], datasets: dict[int,
     return out
 
 
-def pixel_recipe(online_steps: int, config: Path = ROOT / "configs" / "o2o" / "reach_hindsight.json") -> dict:
+def pixel_recipe(
+    online_steps: int, config: Path = ROOT / "configs" / "recipes" / "reach_pixels.json"
+) -> dict:
     """The shipped label-free pixel recipe's online phase, ``online_steps`` env steps from one end-of-offline
     checkpoint, with its evaluations in their own process (``eval.background``, the default from pixels) and
     in the trainer's and the env process: env steps/s end to end against the render+physics ceiling each

@@ -32,7 +32,7 @@ def main() -> None:
     out_dir = ROOT / "outputs" / "critic_probe"
     cfg = draccus.parse(
         TrainConfig,
-        args=[f"--config_path={ROOT / 'configs/base/reach_state.json'}", f"--output_dir={out_dir}"],
+        args=[f"--config_path={ROOT / 'configs/paper/tasks/reach_state.json'}", f"--output_dir={out_dir}"],
     )
     cfg.dataset.root = str(ROOT / "datasets" / "reach_expert")
     tr = Trainer(cfg)

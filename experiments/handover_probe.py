@@ -9,7 +9,7 @@ the learning actor is evaluated (20 deterministic episodes, the trainer's eval s
 - ||pi(s) - pi_off(s)|| on the eval states, and on the demo states (where the BC term anchors the actor);
 - from the update just before: lambda, mean Q, BC mse.
 
-    python experiments/handover_probe.py                     # the defaults (configs/base/reach_state.json)
+    python experiments/handover_probe.py                     # the defaults (configs/paper/tasks/reach_state.json)
     python experiments/handover_probe.py --name ln -- --policy.critic_layer_norm=true
     # -> benchmarks/results/reach/handover_probe/<name>.json
 """
@@ -48,7 +48,7 @@ def main() -> None:
     cfg = draccus.parse(
         TrainConfig,
         args=[
-            f"--config_path={ROOT / 'configs/base/reach_state.json'}",
+            f"--config_path={ROOT / 'configs/paper/tasks/reach_state.json'}",
             f"--output_dir={out_dir}",
             f"--seed={args.seed}",
             f"--online_steps={args.online_steps}",

@@ -3,7 +3,7 @@
 Each run folder in ``benchmarks/results/reach/handover_sweep/`` holds a ``lerobot-o2o-train`` run's eval log
 (every 500 env steps) and its resolved ``train_config.json``; a run is reproduced with
 
-    lerobot-o2o-train --config_path=configs/base/reach_state.json --eval.every=500 --seed=<k> \\
+    lerobot-o2o-train --config_path=configs/paper/tasks/reach_state.json --eval.every=500 --seed=<k> \\
       --output_dir=outputs/exp/<name> --policy.alpha=<a> --policy.anchor_offline_actor=<..> \\
       --policy.random_action_prob=<p> --policy.trials.conservative_weight=<c> --policy.exploration_noise=<s>
 

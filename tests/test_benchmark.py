@@ -8,7 +8,7 @@ import pytest
 from policy_helpers import run_lerobot_eval
 from run_lock_helpers import held_by_another_process
 
-from lerobot_o2o.bench.cells import compose, methods
+from lerobot_o2o.bench.cells import compose, load_method, methods
 from lerobot_o2o.bench.figures import success_curve
 from lerobot_o2o.bench.metrics import cell_metrics, summarize
 from lerobot_o2o.bench.report import aggregate, load_cells, table_markdown
@@ -166,7 +166,7 @@ def test_every_method_composes_a_valid_training_config(method):
         try:
             config = compose("reach", method, obs)
         except ValueError as err:
-            assert obs == "state" and "no state-observation mode" in str(err)
+            assert "only: use obs=" in str(err) and load_method(method)["obs"] != obs
             continue
         cfg = draccus.decode(TrainConfig, config)
         assert cfg.task == "reach"

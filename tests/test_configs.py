@@ -1,5 +1,6 @@
 """Every shipped JSON config parses into its CLI's config class (a typo'd key fails here, not in a long run)."""
 
+import json
 from pathlib import Path
 
 import draccus
@@ -15,11 +16,23 @@ def config_classes():
     from lerobot_o2o.scripts.pretrain import PretrainConfig
     from lerobot_o2o.scripts.record import RecordConfig
 
-    return {"record": RecordConfig, "o2o": TrainConfig, "base": TrainConfig, "pretrain": PretrainConfig}
+    return {"recipes": TrainConfig, "tasks": TrainConfig, "record": RecordConfig, "pretrain": PretrainConfig}
 
 
-# configs/methods/ and configs/experiments/ are overrides, not CLI configs: tests/test_benchmark.py composes and parses each of them.
-CLI_CONFIGS = sorted(p for p in CONFIGS.glob("*/*.json") if p.parent.name not in ("methods", "experiments"))
+# the flat CLI configs; configs/paper/methods/ and configs/trials/ are overrides, composed and parsed by
+# tests/test_benchmark.py
+CLI_CONFIGS = sorted(
+    [*CONFIGS.glob("recipes/*.json"), *CONFIGS.glob("paper/tasks/*.json"), *CONFIGS.glob("data/*/*.json")]
+)
+
+
+def test_configs_are_the_four_kinds():
+    # recipes/ (shipped), paper/ (Table I), trials/ (experiments), data/ (record, pretrain): nothing else
+    kinds = {p.relative_to(CONFIGS).parts[0] for p in CONFIGS.rglob("*.json")}
+    assert kinds == {"recipes", "paper", "trials", "data"}
+    assert {p.parent.name for p in CONFIGS.glob("paper/*/*.json")} == {"tasks", "methods"}
+    assert {p.parent.name for p in CONFIGS.glob("data/*/*.json")} == {"record", "pretrain"}
+    assert not list(CONFIGS.glob("*.json")) and not list(CONFIGS.glob("paper/*.json"))
 
 
 @pytest.mark.parametrize("path", CLI_CONFIGS, ids=lambda p: f"{p.parent.name}/{p.name}")
@@ -30,36 +43,70 @@ def test_shipped_config_parses(path):
     task = getattr(cfg, "task", None)
     if task is not None:
         assert task in path.stem  # configs/<kind>/<task>[_variant].json
+    if path.parent.name in ("recipes", "tasks"):
+        assert path.stem in (f"{task}_state", f"{task}_pixels")  # one per task x observation
 
 
-RECIPE = "o2o_demo_rl"  # the method the shipped state-mode training configs are
+def test_the_recipe_cell_is_the_recipe_file():
+    # the benchmark's o2o_demo_rl cell is the shipped file itself, not a copy kept equal to it
+    from lerobot_o2o.bench.cells import RECIPE, compose
+
+    for path in CONFIGS.glob("recipes/*.json"):
+        task, obs = path.stem.rsplit("_", 1)
+        assert compose(task, RECIPE, obs) == json.loads(path.read_text()), path.name
 
 
-@pytest.mark.parametrize("task", ["reach", "push", "pick_and_place"])
-def test_the_training_configs_are_the_benchmark_cells(task):
-    # what a user trains with (configs/o2o/) is exactly what the benchmark cells ran: the shipped recipe on
-    # true state, the paper's method on pixels (configs/base/ + the method's overrides)
-    import json
-
-    from lerobot_o2o.bench.cells import compose
-
-    for name, method, obs in ((f"{task}_state", RECIPE, "state"), (task, "o2o", "pixels")):
-        shipped = json.loads((CONFIGS / "o2o" / f"{name}.json").read_text())
-        cell = compose(task, method, obs)
-        differs = {k for k in set(shipped) | set(cell) if shipped.get(k) != cell.get(k)}
-        assert differs <= {"output_dir", "online_steps"}, (name, differs)
+def _spec(path):
+    return json.loads(path.read_text())
 
 
-def test_the_label_free_pixel_recipe_is_its_benchmark_cell():
-    # configs/o2o/reach_hindsight.json: Reach from pixels on frozen features pretrained with hindsight goals
-    import json
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("trials/*.json")), ids=lambda p: p.stem)
+def test_each_trial_starts_from_one_flat_config_and_names_its_docs_page(path):
+    spec = _spec(path)
+    assert set(spec) <= {"label", "about", "obs", "docs", "start", "overrides"}, path.name
+    assert spec["start"] in ("recipe", "paper") and "base" not in spec  # one level, no chain
+    docs = CONFIGS.parent / spec["docs"]
+    assert docs.is_file() and path.stem in docs.read_text(), (path.name, spec["docs"])
 
-    from lerobot_o2o.bench.cells import compose
 
-    shipped = json.loads((CONFIGS / "o2o" / "reach_hindsight.json").read_text())
-    cell = compose("reach", "o2o_demo_rl_frozen_64px_hindsight_utd2", "pixels")
-    assert {k for k in set(shipped) | set(cell) if shipped.get(k) != cell.get(k)} == {"output_dir"}
-    assert shipped["policy"]["finetune_encoder"] is False
+def test_paper_methods_override_the_paper_task_configs_only():
+    for path in CONFIGS.glob("paper/methods/*.json"):
+        spec = _spec(path)
+        assert set(spec) <= {"label", "about", "obs", "overrides"}, path.name
+
+
+def test_no_flat_config_is_defined_twice():
+    # two recipes / paper task configs / trial resolutions that train the same thing would be one config
+    # under two names; the cell folder a run lands in (output_dir) and its budget aside
+    from lerobot_o2o.bench.cells import RECIPE, compose, load_method, methods
+
+    def key(config):
+        return json.dumps(
+            {k: v for k, v in config.items() if k not in ("output_dir", "online_steps")}, sort_keys=True
+        )
+
+    seen: dict[str, str] = {}
+    for path in [*CONFIGS.glob("recipes/*.json"), *CONFIGS.glob("paper/tasks/*.json")]:
+        assert key(_spec(path)) not in seen, (path.name, seen.get(key(_spec(path))))
+        seen[key(_spec(path))] = path.name
+    aliases = {"o2o"}  # the paper's method is its task config: o2o.json carries the label the table shows
+    aliases |= {
+        m
+        for m in methods()
+        if m != RECIPE and load_method(m).get("start") == "recipe" and not load_method(m)["overrides"]
+    }
+    assert aliases <= {
+        "o2o",
+        "o2o_demo_rl_frozen_64px_hindsight_utd2",
+    }  # the Reach pixel recipe's committed cell
+    for method in sorted(set(methods()) - aliases - {RECIPE}):
+        for task in ("reach", "push", "pick_and_place"):
+            for obs in ("state", "pixels"):
+                try:
+                    config = compose(task, method, obs)
+                except ValueError:
+                    continue
+                assert key(config) not in seen, (method, task, obs, seen.get(key(config)))
 
 
 @pytest.mark.parametrize(
@@ -68,14 +115,14 @@ def test_the_label_free_pixel_recipe_is_its_benchmark_cell():
         ("reach_state", "reach/o2o_demo_rl_state"),
         ("push_state", "push/o2o_demo_rl_state"),
         ("pick_and_place_state", "pick_and_place/o2o_demo_rl_state"),
-        ("reach_hindsight", "reach/o2o_demo_rl_frozen_64px_hindsight_utd2"),
+        ("reach_pixels", "reach/o2o_demo_rl_frozen_64px_hindsight_utd2"),
     ],
 )
 def test_each_shipped_recipe_resolves_to_what_its_committed_cells_ran(recipe, cell):
     # every field the recipe sets has the value each committed seed of its cell resolved and ran with
     import json
 
-    shipped = json.loads((CONFIGS / "o2o" / f"{recipe}.json").read_text())
+    shipped = json.loads((CONFIGS / "recipes" / f"{recipe}.json").read_text())
     seeds = sorted((CONFIGS.parent / "benchmarks" / "results" / cell).glob("seed*/train_config.json"))
     assert seeds, cell
     for path in seeds:

@@ -54,11 +54,9 @@ def test_the_readmes_python_example_runs_a_shipped_policy():
 @pytest.mark.parametrize("model", MODELS, ids=lambda p: p.name)
 def test_a_shipped_policy_was_trained_with_the_shipped_recipe_and_its_card_says_so(model):
     trained = json.loads((model / "train_config.json").read_text())
-    configs = Path(__file__).resolve().parents[1] / "configs" / "o2o"
+    recipes = Path(__file__).resolve().parents[1] / "configs" / "recipes"
     pixels = trained["policy"].get("encoder_path") is not None  # the label-free pixel recipe
-    recipe = json.loads(
-        (configs / f"{trained['task']}_{'hindsight' if pixels else 'state'}.json").read_text()
-    )
+    recipe = json.loads((recipes / f"{trained['task']}_{'pixels' if pixels else 'state'}.json").read_text())
     differs = {
         k for k, v in recipe["policy"].items() if k != "device" and trained["policy"].get(k) != v
     }  # ("auto" resolves to the run's device)

@@ -11,7 +11,7 @@ from lerobot_o2o.scripts import train as train_cli
 from lerobot_o2o.utils.run_lock import RunLockedError, lock_path, run_lock
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPE = ROOT / "configs" / "o2o" / "reach_state.json"
+RECIPE = ROOT / "configs" / "recipes" / "reach_state.json"
 
 
 def test_a_second_writer_is_refused_with_the_holder_named(tmp_path):

@@ -15,7 +15,7 @@ import lerobot_policy_o2o  # noqa: F401  (registers the LeRobot configs)
 from lerobot_o2o.scripts import train as train_cli
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPE = ROOT / "configs" / "o2o" / "reach_state.json"
+RECIPE = ROOT / "configs" / "recipes" / "reach_state.json"
 SMALL = [
     "--policy.offline_steps=20",
     "--online_steps=60",
@@ -190,7 +190,10 @@ def test_pixels_from_another_camera_rig_are_refused(tmp_path, capsys):
     encoder = tmp_path / "encoder"
     curl = CurlConfig(num_filters=4, feature_dim=16, updates=0, camera_rig="workspace")
     save_encoder(PixelEncoder(curl), curl, encoder)
-    pixels = [f"--config_path={ROOT / 'configs' / 'o2o' / 'reach.json'}", f"--policy.encoder_path={encoder}"]
+    pixels = [
+        f"--config_path={ROOT / 'configs' / 'paper' / 'tasks' / 'reach_pixels.json'}",
+        f"--policy.encoder_path={encoder}",
+    ]
     _fails(
         capsys,
         [*pixels, f"--dataset.root={old}"],

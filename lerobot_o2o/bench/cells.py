@@ -1,9 +1,14 @@
 """One benchmark cell = one ``lerobot-o2o-train`` run of a method on a task with a seed.
 
-A method is ``configs/methods/<method>.json`` (or ``configs/experiments/``): overrides applied to the task's base config
-(``configs/base/<task>.json`` for pixels, ``<task>_state.json`` for state observations: the task, its
-dataset and budget, and the paper's O2O-TD3 settings), on top of those of the method it names as its
-``"base"`` if any. The run lives in
+A cell's config is one flat file with at most one set of overrides on top:
+
+- ``o2o_demo_rl``, the shipped recipe, is ``configs/recipes/<task>_<obs>.json`` as it stands;
+- a method of the paper (``configs/paper/methods/<method>.json``) overrides the paper's O2O-TD3 on the task
+  (``configs/paper/tasks/<task>_<obs>.json``: the task, its dataset and budget, the paper's settings);
+- a trial (``configs/trials/<trial>.json``, an experiment of this project with the docs page it answers)
+  overrides the one its ``"start"`` names: ``"recipe"`` or ``"paper"``.
+
+``<obs>`` is ``state`` or ``pixels``; ``{task}`` in an override is the task's name. The run lives in
 ``outputs/benchmark/<task>/<cell>/seed<k>/`` (checkpoints: a killed cell resumes when run again); when it
 ends, its light results (eval log, resolved config, summary, curve) are copied to
 ``benchmarks/results/<task>/<cell>/seed<k>/``, where ``<cell>`` is the method, with ``_state`` appended for
@@ -26,9 +31,19 @@ from lerobot_o2o.utils.run_lock import run_lock
 log = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parents[2]
-METHODS_DIR = ROOT / "configs" / "methods"  # the paper's methods and the shipped recipe
-EXPERIMENTS_DIR = ROOT / "configs" / "experiments"  # this project's probes and ablations of them
-TASK_CONFIGS = ROOT / "configs" / "base"
+CONFIGS = ROOT / "configs"
+RECIPES = CONFIGS / "recipes"  # the shipped recipes, flat: <task>_<obs>.json
+PAPER_TASKS = CONFIGS / "paper" / "tasks"  # the paper's O2O-TD3 on each task, flat: <task>_<obs>.json
+PAPER_METHODS = CONFIGS / "paper" / "methods"  # Table I's methods and the paper's ablations
+TRIALS = CONFIGS / "trials"  # this project's experiments, each naming the docs page it answers
+STARTS = {"recipe": RECIPES, "paper": PAPER_TASKS}  # what a method's overrides apply to
+RECIPE = "o2o_demo_rl"  # the benchmark's name for the shipped recipes' cells
+RECIPE_SPEC = {
+    "label": "O2O + HER, IBRL, Q-filter (the shipped recipe)",
+    "about": "the shipped recipe, configs/recipes/<task>_<obs>.json as it stands (docs/method.md)",
+    "start": "recipe",
+    "overrides": {},
+}
 RESULT_FILES = (
     "eval.csv",
     "eval.jsonl",
@@ -50,17 +65,20 @@ SHARED_POLICY_FIELDS = (
 
 
 def methods() -> list[str]:
-    return sorted(p.stem for folder in (METHODS_DIR, EXPERIMENTS_DIR) for p in folder.glob("*.json"))
+    return sorted([RECIPE, *(p.stem for folder in (PAPER_METHODS, TRIALS) for p in folder.glob("*.json"))])
 
 
 def load_method(method: str) -> dict[str, Any]:
-    """A method's config; ``"experiment"`` says whether it is one of configs/experiments/."""
-    for folder in (METHODS_DIR, EXPERIMENTS_DIR):
+    """A method's spec (label, about, start, overrides, the obs it is limited to if any); ``"experiment"``
+    says whether it is a trial (kept out of the paper's table)."""
+    if method == RECIPE:
+        return {**RECIPE_SPEC, "experiment": False}
+    for folder in (PAPER_METHODS, TRIALS):
         path = folder / f"{method}.json"
         if path.exists():
-            return {**json.loads(path.read_text()), "experiment": folder == EXPERIMENTS_DIR}
+            return {"start": "paper", **json.loads(path.read_text()), "experiment": folder == TRIALS}
     raise ConfigError(
-        f"unknown method {method!r}: choose one of {methods()} (files in {METHODS_DIR} and {EXPERIMENTS_DIR})"
+        f"unknown method {method!r}: choose one of {methods()} (files in {PAPER_METHODS} and {TRIALS})"
     )
 
 
@@ -81,32 +99,26 @@ def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def start_config(start: str, task: str, obs: str) -> dict[str, Any]:
+    """The flat config a method's overrides apply to: the shipped recipe or the paper's task config."""
+    if start not in STARTS:
+        raise ConfigError(f'"start": {start!r}: use one of {sorted(STARTS)}')
+    path = STARTS[start] / f"{task}_{obs}.json"
+    if not path.exists():
+        have = sorted(p.stem for p in STARTS[start].glob("*.json"))
+        raise ConfigError(f"no {start} config for {task} from {obs} ({path}): there are {have}")
+    return json.loads(path.read_text())
+
+
 def compose(task: str, method: str, obs: str = "state") -> dict[str, Any]:
-    """The training config of a cell: the task's config with the method's overrides."""
+    """The training config of a cell: its start config with the method's overrides."""
     if obs not in ("state", "pixels"):
         raise ConfigError(f"obs={obs!r}: use 'state' or 'pixels'")
     spec = load_method(method)
-    if obs == "state" and spec.get("pixels_only"):
-        raise ConfigError(
-            f"method {method!r} is about the cameras/encoder: it has no state-observation mode; use obs='pixels'"
-        )
-    base_path = TASK_CONFIGS / (f"{task}.json" if obs == "pixels" else f"{task}_state.json")
-    if not base_path.exists():
-        tasks = sorted({p.stem.removesuffix("_state") for p in TASK_CONFIGS.glob("*.json")})
-        raise ConfigError(f"no training config for task {task!r} ({base_path}): choose one of {tasks}")
-    overrides = json.loads(json.dumps(method_overrides(method)).replace("{task}", task))
-    return _merge(json.loads(base_path.read_text()), overrides)
-
-
-def method_overrides(method: str) -> dict[str, Any]:
-    """A method's overrides, on top of those of the method its config names as ``"base"`` (an ablation
-    states only what it changes)."""
-    spec = load_method(method)
-    if "base" not in spec:
-        return spec["overrides"]
-    if spec["base"] == method:
-        raise ConfigError(f'method {method!r} names itself as its base: name another method, or drop "base"')
-    return _merge(method_overrides(spec["base"]), spec["overrides"])
+    if spec.get("obs", obs) != obs:
+        raise ConfigError(f"method {method!r} runs from {spec['obs']} only: use obs={spec['obs']!r}")
+    overrides = json.loads(json.dumps(spec["overrides"]).replace("{task}", task))
+    return _merge(start_config(spec["start"], task, obs), overrides)
 
 
 def run_cell(

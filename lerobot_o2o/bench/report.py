@@ -5,7 +5,7 @@ Reads ``<results>/<task>/<cell>/seed<k>/eval.jsonl`` (+ ``train_config.json``) a
 numbers beside), ``curves_<task>.png`` (mean and min-max over seeds, every cell of the task),
 ``ablation_reach.png`` (TD3, BC->TD3, TD3+BC->TD3, O2O with the transition window) and
 ``gsi_pick_and_place.png`` (GSI x expert/non-expert encoder), and ``cells.json`` (every cell's metrics).
-Methods in ``configs/experiments/`` (probes of this project, not the paper's methods) stay out of
+Methods in ``configs/trials/`` (probes of this project, not the paper's methods) stay out of
 the paper's table and figures: they get their own table beside the O2O cells they vary, and
 ``experiments_<task>.png``.
 """
@@ -228,8 +228,8 @@ def handover_lines(cells: list[Cell]) -> list[str]:
     ]
 
 
-# The shipped recipe (configs/o2o/<task>_state.json), the label-free pixel recipe
-# (configs/o2o/reach_hindsight.json) and the paper's method, for the README's headline.
+# The shipped recipe (configs/recipes/<task>_state.json), the label-free pixel recipe
+# (configs/recipes/reach_pixels.json) and the paper's method, for the README's headline.
 RECIPE = "o2o_demo_rl"
 PIXEL_RECIPE = "o2o_demo_rl_frozen_64px_hindsight_utd2"
 PIXEL_RECIPE_FIRST = (
@@ -362,7 +362,7 @@ def experiment_lines(cells: list[Cell]) -> list[str]:
             )
     return [
         "",
-        "Experiments of this project (not the paper's methods; `configs/experiments/`), beside the paper's O2O "
+        "Experiments of this project (not the paper's methods; `configs/trials/`), beside the paper's O2O "
         "and the shipped recipe (`o2o_demo_rl`) as references: success % at the end of the offline phase, steps to "
         '90% and final success %, median [min–max] over seeds (metrics as in the table above). "goal input": how '
         "the goal reaches the policy, through the cameras only or also as the simulator's xyz (and where).",

@@ -2,7 +2,7 @@
 
 Examples::
 
-    lerobot-o2o-pretrain --config_path=configs/pretrain/reach.json
+    lerobot-o2o-pretrain --config_path=configs/data/pretrain/reach.json
     lerobot-o2o-pretrain --dataset.root=datasets/push_expert --output_dir=outputs/encoders/push_expert
     lerobot-o2o-pretrain --dataset.root=datasets/push_expert --curl.cameras='[global,wrist]'   # no GSI view
     lerobot-o2o-pretrain --dataset.repo_id=lerobot_o2o/reach_expert --push_to_hub=true --repo_id=me/curl_reach

@@ -1,7 +1,7 @@
 """The main job (``make quickstart``): train a working policy, evaluate it with LeRobot, then demo the pixel
 pipeline. A few minutes on 2 CPU cores.
 
-1. **The method, from true state.** O2O-TD3 with the shipped recipe (``configs/o2o/reach_state.json``:
+1. **The method, from true state.** O2O-TD3 with the shipped recipe (``configs/recipes/reach_state.json``:
    TD3+BC offline on the 10 shipped Reach demos, then online with hindsight goals, the better of the RL and
    the offline actor, and a Q-filtered BC term), with a cut online budget.
 2. **LeRobot's own evaluation.** ``lerobot-eval`` on the saved policy; its success rate is read from the
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[2]
 @dataclass
 class QuickstartConfig:
     task: str = "reach"  # the task the main job trains on
-    state_config: str = "configs/o2o/reach_state.json"  # the shipped recipe's training config
+    state_config: str = "configs/recipes/reach_state.json"  # the shipped recipe's training config
     online_steps: int = 2000  # env steps online for the state policy (the recipe: 10000 on Reach)
     eval_episodes: int = 20  # episodes per evaluation, and for lerobot-eval
     min_success: float = 80.0  # lerobot-eval success (%) below which the job reports a failure
@@ -86,7 +86,7 @@ def run(cfg: QuickstartConfig) -> None:
         pixel_run = _train(
             cfg,
             [
-                f"--config_path={ROOT / 'configs' / 'o2o' / f'{cfg.task}.json'}",
+                f"--config_path={ROOT / 'configs' / 'paper' / 'tasks' / f'{cfg.task}_pixels.json'}",
                 f"--policy.encoder_path={encoder}",
                 f"--policy.offline_steps={cfg.pixel_offline_steps}",
                 f"--policy.transition_steps={cfg.pixel_online_steps // 2}",

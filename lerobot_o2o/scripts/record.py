@@ -3,7 +3,7 @@
 Examples::
 
     lerobot-o2o-record --task=reach --num_episodes=10 --dataset.root=datasets/reach_expert
-    lerobot-o2o-record --config_path=configs/record/push_non_expert.json --overwrite=true
+    lerobot-o2o-record --config_path=configs/data/record/push_non_expert.json --overwrite=true
     lerobot-o2o-record --task=reach --dataset.repo_id=me/reach_expert --dataset.push_to_hub=true
 
 Bad input (unknown task or camera, a render size below the crop size, an existing dataset folder) stops

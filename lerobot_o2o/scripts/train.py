@@ -2,9 +2,9 @@
 
 Examples::
 
-    lerobot-o2o-train --config_path=configs/o2o/reach.json
-    lerobot-o2o-train --config_path=configs/o2o/reach_state.json --seed=1 --output_dir=outputs/o2o/reach_state_s1
-    lerobot-o2o-train --config_path=configs/o2o/reach.json --resume=true      # continue a killed run
+    lerobot-o2o-train --config_path=configs/paper/tasks/reach_pixels.json
+    lerobot-o2o-train --config_path=configs/recipes/reach_state.json --seed=1 --output_dir=outputs/o2o/reach_state_s1
+    lerobot-o2o-train --config_path=configs/paper/tasks/reach_pixels.json --resume=true      # continue a killed run
 
 Writes ``eval.csv`` / ``eval.jsonl`` (success and schedule values per evaluation), ``learning_curve.png``,
 ``train_config.json`` (the full resolved config), ``checkpoint/`` and the final LeRobot policy in ``policy/``.

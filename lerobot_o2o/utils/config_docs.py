@@ -44,7 +44,7 @@ SECTIONS = (
         2,
         "`lerobot-o2o-train`",
         "lerobot_o2o.rl.config:TrainConfig",
-        "The offline → online trainer (`lerobot_o2o/rl/trainer.py`, its config in `rl/config.py`); also what `--config_path=configs/o2o/*.json` "
+        "The offline → online trainer (`lerobot_o2o/rl/trainer.py`, its config in `rl/config.py`); also what `--config_path=configs/recipes/*.json` "
         "holds and what a run writes to `train_config.json`.",
     ),
     Section(3, "`--dataset.*`", "lerobot_o2o.rl.config:DatasetConfig", "The demos the run starts from."),

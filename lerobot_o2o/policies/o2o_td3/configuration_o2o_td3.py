@@ -1,7 +1,7 @@
 """Configuration of O2O-TD3: TD3+BC offline, a scheduled hand-over, TD3 online (``--policy.type=o2o_td3``).
 
 The method's fields come first; each deviation from the paper names its source, is off (or at the paper's
-value) by default and is set by the shipped recipe (``configs/o2o/``). Switches that only experiments use
+value) by default and is set by the shipped recipe (``configs/recipes/``). Switches that only experiments use
 live apart, in :class:`O2OTrials` (``--policy.trials.<field>``). What each was measured to do is in
 ``docs/experiments.md``; ``docs/method.md`` lists the deviations.
 """
