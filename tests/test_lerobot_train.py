@@ -41,6 +41,8 @@ def lerobot_train_model(tmp_path_factory) -> Path:
 def test_lerobot_train_runs_the_offline_phase_without_a_discovery_flag(lerobot_train_model):
     loaded = O2OTD3Policy.from_pretrained(lerobot_train_model)
     assert int(loaded.num_updates) == 3  # update() ran after every optimizer step
+    # a state policy's inputs are the states: lerobot-train loaded no camera column for it
+    assert list(loaded.config.input_features) == ["observation.state", "observation.environment_state"]
 
 
 @pytest.mark.slow

@@ -1,0 +1,154 @@
+"""What ``lerobot-train`` loads for this package's policies: the columns the policy reads, decoded once.
+
+LeRobot 0.6.1's ``make_dataset`` gives every ``observation.*`` column the policy's delta indices ([0, 1]: the
+TD target's next observation), and its dataset decodes each sample's whole row: a state policy's batch of 256
+pairs decoded 1,536 camera frames it never reads, and a pixel policy's decoded the same frames again at every
+epoch. LeRobot has no hook for a policy to name the columns it reads, so :func:`install` (run when LeRobot
+discovers the plugin) wraps ``lerobot_train``'s dataset factory: for an ``o2o_td3`` / ``ferm_sac`` policy the
+training set is :class:`PolicyFrames`, LeRobot's samples (same layout, equal values) of the columns the policy
+reads, held in memory after one decode; its metadata lists only those observations, so the trained policy's
+input features are what it reads. Drop this once LeRobot lets a policy name its features.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+import sys
+from typing import Any
+
+import torch
+from torch.utils.data import Dataset
+
+from lerobot_o2o.errors import ConfigError
+
+DELTAS = (0, 1)  # FeaturePolicyConfig.observation_delta_indices
+# LeRobot's per-frame columns beside the observations, as its items carry them
+FRAME_COLUMNS = (
+    "action",
+    "next.reward",
+    "next.done",
+    "timestamp",
+    "frame_index",
+    "episode_index",
+    "index",
+    "task_index",
+)
+DECODE_CHUNK = 1000  # rows decoded at a time (float frames are 4x their uint8 copy)
+
+
+def read_keys(policy: Any, features: dict[str, Any]) -> list[str]:
+    """The observation columns ``policy`` (a FeaturePolicyConfig) reads from a dataset with ``features``."""
+    from lerobot_o2o.policies.feature_config import STATE_KEYS
+
+    state = [k for k in STATE_KEYS if k in features]
+    if not policy.uses_pixels:
+        return state
+    from lerobot_o2o.encoders.checkpoint import load_encoder_config
+
+    cameras = [f"observation.images.{c}" for c in load_encoder_config(policy.encoder_path).cameras]
+    missing = [k for k in cameras if k not in features]
+    if missing:
+        have = [k for k in features if k.startswith("observation.images.")]
+        raise ConfigError(
+            f"the encoder at {policy.encoder_path} reads {missing}, which the dataset lacks (it has {have}): "
+            "use a dataset recorded with those cameras, or an encoder pretrained on the dataset's"
+        )
+    wanted = {
+        "observation.state": policy.use_agent_pos,
+        "observation.environment_state": policy.reads_environment_state,
+    }
+    return [*cameras, *(k for k in state if wanted[k])]
+
+
+class PolicyFrames(Dataset):
+    """A LeRobotDataset's samples of ``keys`` (each as the (o_t, o_t+1) pair with its ``_is_pad``) and the
+    frame columns, decoded once into memory (frames as uint8, returned as LeRobot's float32 in [0, 1])."""
+
+    def __init__(self, dataset: Any, keys: list[str]):
+        self.keys = list(keys)
+        meta = copy.copy(dataset.meta)
+        features = {
+            k: ft for k, ft in meta.features.items() if not k.startswith("observation.") or k in self.keys
+        }
+        meta.info = dataclasses.replace(meta.info, features=features)
+        meta.stats = {k: v for k, v in (meta.stats or {}).items() if k in features} or meta.stats
+        self.meta = meta
+        self.episodes = dataset.episodes
+        self.absolute_to_relative_idx = dataset.absolute_to_relative_idx
+        self.num_frames, self.num_episodes = dataset.num_frames, dataset.num_episodes
+        self.images = {k for k in self.keys if features[k]["dtype"] in ("image", "video")}
+        self.columns = _decode(
+            dataset, [*self.keys, *(k for k in FRAME_COLUMNS if k in features)], self.images
+        )
+        self.next_row, self.next_is_pad = self._successors(dataset)
+        self.tasks = [meta.tasks.iloc[int(i)].name for i in self.columns["task_index"]]
+
+    def _successors(self, dataset) -> tuple[torch.Tensor, torch.Tensor]:
+        # LeRobot's query: the frame one step on, clamped to its episode (and padded there)
+        ends = torch.as_tensor(dataset.meta.episodes["dataset_to_index"])[self.columns["episode_index"]]
+        index = self.columns["index"]
+        pad = index + 1 >= ends
+        absolute = torch.where(pad, ends - 1, index + 1)
+        if self.absolute_to_relative_idx is None:
+            return absolute, pad
+        return torch.as_tensor([self.absolute_to_relative_idx[int(a)] for a in absolute]), pad
+
+    def __len__(self) -> int:
+        return len(self.columns["index"])
+
+    def _value(self, key: str, row: int) -> torch.Tensor:
+        value = self.columns[key][row]
+        return value.float().div(255) if key in self.images else value.clone()
+
+    def __getitem__(self, idx: int) -> dict[str, Any]:
+        nxt = int(self.next_row[idx])
+        item: dict[str, Any] = {k: self._value(k, idx) for k in FRAME_COLUMNS if k in self.columns}
+        for key in self.keys:
+            item[key] = torch.stack([self._value(key, idx), self._value(key, nxt)])
+            item[f"{key}_is_pad"] = torch.tensor([False, bool(self.next_is_pad[idx])])
+        item["task"] = self.tasks[idx]
+        return item
+
+
+def _decode(dataset: Any, columns: list[str], images: set[str]) -> dict[str, torch.Tensor]:
+    from lerobot.datasets.io_utils import hf_transform_to_torch
+
+    hf = dataset.hf_dataset.select_columns(columns)
+    hf.set_transform(hf_transform_to_torch)
+    chunks: dict[str, list[torch.Tensor]] = {k: [] for k in columns}
+    for start in range(0, len(hf), DECODE_CHUNK):
+        rows = hf[start : start + DECODE_CHUNK]
+        for key in columns:
+            values = torch.stack(list(rows[key]))
+            # ToTensor's x / 255 of a uint8 frame: stored as that uint8, it returns the same float
+            chunks[key].append(values.mul(255).round().to(torch.uint8) if key in images else values)
+    return {k: torch.cat(v) for k, v in chunks.items()}
+
+
+def for_policy(dataset: Any, policy: Any) -> Any:
+    """``dataset`` as ``policy`` reads it: PolicyFrames for this package's policies on a LeRobotDataset."""
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_o2o.policies.feature_config import FeaturePolicyConfig
+
+    if not isinstance(policy, FeaturePolicyConfig) or not isinstance(dataset, LeRobotDataset):
+        return dataset
+    return PolicyFrames(dataset, read_keys(policy, dataset.meta.features))
+
+
+def install() -> None:
+    """Wrap lerobot-train's dataset factory (when lerobot-train is the running command) with for_policy."""
+    module = sys.modules.get("lerobot.scripts.lerobot_train")
+    if module is None or getattr(module.make_train_eval_datasets, "for_o2o_policies", False):
+        return
+    make = module.make_train_eval_datasets
+
+    @functools.wraps(make)
+    def make_train_eval_datasets(cfg, *args, **kwargs):
+        dataset, eval_dataset = make(cfg, *args, **kwargs)
+        return for_policy(dataset, cfg.trainable_config), eval_dataset
+
+    make_train_eval_datasets.for_o2o_policies = True
+    module.make_train_eval_datasets = make_train_eval_datasets
