@@ -9,8 +9,8 @@ LeRobot configs, so ``--env.type=o2o_fetch`` works with no ``--*.discover_packag
 import lerobot_o2o  # the gym ids
 import lerobot_o2o.envs.configs  # --env.type=o2o_fetch
 import lerobot_o2o.policies  # --policy.type=o2o_td3
-from lerobot_o2o.data import lerobot_train_data
 from lerobot_o2o.errors import install_one_line_errors
+from lerobot_o2o.policies import lerobot_train_data
 
 install_one_line_errors()  # bad input (a damaged policy folder, another task's env) as one line, not a traceback
 lerobot_train_data.install()  # under lerobot-train: load only what the policy reads, decoded once

@@ -8,8 +8,8 @@ import torch
 from trainer_helpers import REACH
 
 import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
-from lerobot_o2o.data.lerobot_train_data import PolicyFrames, for_policy, read_keys
 from lerobot_o2o.errors import ConfigError
+from lerobot_o2o.policies.lerobot_train_data import PolicyFrames, for_policy, read_keys
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 
 CAMERAS = [f"observation.images.{c}" for c in ("global", "wrist", "goal")]
