@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from lerobot_o2o.data.record import RECORDING_INFO
 from lerobot_o2o.envs import TASKS
 from lerobot_o2o.errors import ConfigError, InputNotFoundError
@@ -128,18 +130,23 @@ def check_env_shapes(dataset, task: str, state_keys: list[str]) -> None:
         )
 
 
+def numeric_columns(dataset, keys: list[str]):
+    """The dataset's ``keys`` columns (those it has) as numpy arrays, one row per frame, read from the Arrow
+    table alone: indexing the LeRobot dataset's own table decodes every camera frame of each row it touches
+    (a state run's start decoded its demos' frames ~30 times over)."""
+    present = [k for k in keys if k in dataset.hf_dataset.column_names]
+    rows = dataset.hf_dataset.select_columns(present).with_format("numpy")[:]
+    return {k: np.stack(rows[k]) if rows[k].dtype == object else rows[k] for k in present}
+
+
 def check_dataset_values(dataset, keys: list[str]) -> None:
     """One-line errors before any work for numbers that would break training later: a non-finite value in
     ``action``, ``next.reward`` or any of ``keys`` (the state features read), an action outside Fetch's
     [-1, 1]. Without this a NaN stops the run at its first updates with a traceback."""
-    import numpy as np
-
-    hf = dataset.hf_dataset
-    episodes = np.asarray(hf["episode_index"])
-    for key in ["action", "next.reward", *keys]:
-        if key not in hf.column_names:
-            continue
-        values = np.stack(hf[key]).astype(np.float64).reshape(len(episodes), -1)
+    columns = numeric_columns(dataset, ["episode_index", "action", "next.reward", *keys])
+    episodes = columns.pop("episode_index")
+    for key, column in columns.items():
+        values = np.asarray(column, dtype=np.float64).reshape(len(episodes), -1)
         bad = ~np.isfinite(values)
         if bad.any():
             row, column = np.argwhere(bad)[0]

@@ -8,6 +8,7 @@ import logging
 import numpy as np
 import torch
 
+from lerobot_o2o.data.load import numeric_columns
 from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.rl.config import TrainConfig
 
@@ -20,19 +21,19 @@ def load_demos(dataset, policy, preprocessor, featurizer, buffer, fit_statistics
     own)."""
     from lerobot_o2o.utils.progress import progress
 
-    hf = dataset.hf_dataset
-    episodes = np.asarray(hf["episode_index"])
-    actions = np.stack(hf["action"]).astype(np.float32)
-    rewards = np.asarray(hf["next.reward"], dtype=np.float32).reshape(-1)
     keys = list(policy.config.input_features)
     pixels = policy.config.uses_pixels
+    columns = numeric_columns(dataset, ["episode_index", "action", "next.reward", *([] if pixels else keys)])
+    episodes = columns["episode_index"]
+    actions = np.asarray(columns["action"], dtype=np.float32)
+    rewards = np.asarray(columns["next.reward"], dtype=np.float32).reshape(-1)
     for ep in progress(np.unique(episodes), desc="encode demos", unit="ep"):
         rows = np.flatnonzero(episodes == ep)
         if pixels:  # decode the episode's images
             items = [dataset[int(i)] for i in rows]
             raw = {k: torch.stack([it[k] for it in items]) for k in keys}
-        else:  # states only: read the columns, skip the image decoding
-            raw = {k: torch.as_tensor(np.stack([hf[int(i)][k] for i in rows])) for k in keys}
+        else:  # states only: the columns, no frame decoded
+            raw = {k: torch.as_tensor(np.asarray(columns[k][rows], dtype=np.float32)) for k in keys}
         batch = preprocessor(raw)
         frame_ids = buffer.add_frames(*featurizer.frames(batch))
         for j in range(len(rows) - 1):
@@ -53,17 +54,18 @@ def demo_starts(cfg: TrainConfig, dataset) -> list[dict[str, np.ndarray]]:
     from lerobot_o2o.envs import O2OFetchEnv
     from lerobot_o2o.envs.demo_states import replay_states
 
-    meta, hf, name = dataset.meta.episodes, dataset.hf_dataset, cfg.dataset.repo_id
+    meta, name = dataset.meta.episodes, cfg.dataset.repo_id
     if "seed" not in meta.column_names:
         raise ConfigError(
             f"--demo_reset_ratio={cfg.demo_reset_ratio} replays each demo from its reset seed, which "
             f"dataset {name!r} does not record (the episodes' 'seed' that lerobot-o2o-record writes): "
             "pass --demo_reset_ratio=0"
         )
-    episode_index = np.asarray(hf["episode_index"])
-    actions = np.stack(hf["action"]).astype(np.float32)
-    columns = {"agent_pos": "observation.state", "environment_state": "observation.environment_state"}
-    recorded = {k: np.stack(hf[c]) for k, c in columns.items() if c in hf.column_names}
+    names = {"agent_pos": "observation.state", "environment_state": "observation.environment_state"}
+    columns = numeric_columns(dataset, ["episode_index", "action", *names.values()])
+    episode_index = columns["episode_index"]
+    actions = np.asarray(columns["action"], dtype=np.float32)
+    recorded = {k: columns[c] for k, c in names.items() if c in columns}
     env = O2OFetchEnv(cfg.task, obs_type="state", render_mode=None, camera_rig=cfg.camera_rig)
     starts: list[dict[str, np.ndarray]] = []
     try:
