@@ -112,7 +112,7 @@ def test_only_the_layers_after_the_frozen_convs_learn_and_only_from_the_critic(t
         return {n: p.grad.clone() for n, p in encoder.named_parameters() if p.requires_grad}
 
     with_actor, critic_only = encoder_grads(True), encoder_grads(False)
-    assert policy._actor_updated is False  # (the second call); the first updated the actor
+    assert policy.target_update is None  # (the second call: critics only); the first updated the actor
     assert all(g.abs().sum() > 0 for g in critic_only.values())  # the TD loss trains the encoder ...
     for name, grad in critic_only.items():  # ... and the actor's loss adds nothing to it
         torch.testing.assert_close(with_actor[name], grad)

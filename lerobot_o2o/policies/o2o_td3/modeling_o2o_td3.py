@@ -71,10 +71,10 @@ class O2OTD3Policy(DemoDriven, FeaturePolicy):
             self.encoder_offline = copy.deepcopy(self.encoder).requires_grad_(False)
         # Critic updates so far (saved with the policy: policy_delay counts across a resume).
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
-        # Set by td3_loss, read by update(): whether this update trained the actor (soft-update the targets),
-        # and whether it was a BC-only offline update (copy the actor into its target).
-        self._actor_updated = True
-        self._copy_actor_target = False
+        # What update() does to the targets after the optimizer step of the loss just computed (LeRobot's
+        # update() takes no argument): "soft" after an actor step, "copy_actor" after a BC-only offline
+        # update (BC -> TD3), None after a critic-only step.
+        self.target_update: str | None = "soft"
         self.schedule = config.schedule
 
     def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
@@ -195,7 +195,7 @@ class O2OTD3Policy(DemoDriven, FeaturePolicy):
         if offline and self.config.offline_objective == "bc":
             return self.clone_demos(b)
         loss, info = self.td3_loss(b, t, update_actor)
-        if self.config.separate_bc_actor and offline and self._actor_updated:
+        if self.config.separate_bc_actor and offline and "actor_loss" in info:  # an actor step
             loss = loss + self.bc_actor_loss(b, info)
         return loss, info
 
@@ -218,8 +218,8 @@ class O2OTD3Policy(DemoDriven, FeaturePolicy):
         info |= extra
         if cfg.trials.conservative_weight:
             critic_loss = critic_loss + cfg.trials.conservative_weight * self.conservative_gap(b, info)
-        self._actor_updated = self.is_actor_step(update_actor)
-        if not self._actor_updated:
+        self.target_update = "soft" if self.is_actor_step(update_actor) else None
+        if self.target_update is None:
             return critic_loss, info
         obs, q_data = b.obs, q.detach()  # Q(s, a_data) for the Q filter: the critic loss's own forward pass
         if cfg.trials.actor_recorded_goals and b.recorded_obs is not None:
@@ -261,8 +261,8 @@ class O2OTD3Policy(DemoDriven, FeaturePolicy):
     def clone_demos(self, b: Batch) -> tuple[Tensor, dict[str, float]]:
         """The BC -> TD3 baseline's offline phase: the actor clones the demos, the critics wait."""
         bc = ((self.actor(self.actor_input(b.obs)) - b.action) ** 2).mean()
-        self._actor_updated = False  # the critics and their targets stay at their initialisation
-        self._copy_actor_target = True  # ... the actor's target follows the cloned actor exactly
+        # the critics and their targets stay at their initialisation; the actor's target follows the clone
+        self.target_update = "copy_actor"
         return bc, {"bc_mse": bc.item(), "bc_weight": 1.0}
 
     def conservative_gap(self, b: Batch, info: dict[str, float]) -> Tensor:
@@ -330,10 +330,10 @@ class O2OTD3Policy(DemoDriven, FeaturePolicy):
 
     def update(self) -> None:
         """After each optimizer step: count it, and soft-update the targets when the actor was updated."""
-        if self._copy_actor_target:
+        if self.target_update == "copy_actor":
             self.actor_target.load_state_dict(self.actor.state_dict())
-            self._copy_actor_target = False
-        elif self._actor_updated:
+            self.target_update = None
+        elif self.target_update == "soft":
             soft_update(self.actor, self.actor_target, self.config.tau)
             soft_update(self.critic, self.critic_target, self.config.tau)
             self.update_encoder_target()
