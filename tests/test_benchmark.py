@@ -80,6 +80,7 @@ def test_the_headline_shows_the_label_free_recipe_or_its_first_version_where_onl
     assert any(r.startswith(f"| PickAndPlace | {method_label(PIXEL_RECIPE_FIRST)} |") for r in rows)
 
 
+@pytest.mark.slow
 def test_aggregate_writes_the_table_with_paper_numbers_and_renders_every_figure(tmp_path):
     for seed, curve in enumerate(
         [[0.4, 0.9, 1.0, 1.0, 1.0], [0.3, 0.5, 0.9, 1.0, 1.0], [0.2, 0.1, 0.2, 0.3, 0.2]]

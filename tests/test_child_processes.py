@@ -13,6 +13,7 @@ import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
 
 
+@pytest.mark.slow
 def test_the_env_in_its_own_process_gives_the_same_run_and_reports_the_collection_ceiling(
     smoke_run, tmp_path
 ):
@@ -33,6 +34,7 @@ def test_the_env_in_its_own_process_gives_the_same_run_and_reports_the_collectio
         assert 0 < s["collection_share"] < 1
 
 
+@pytest.mark.slow
 def test_a_failing_env_process_says_what_failed():
     import functools
 
@@ -52,6 +54,7 @@ def test_a_failing_env_process_says_what_failed():
         env.close()
 
 
+@pytest.mark.slow
 def test_evaluation_episodes_in_the_env_process_equal_those_in_this_one():
     import functools
 
@@ -94,6 +97,7 @@ def _rows_match(rows: list[dict], expected: list[dict]) -> None:
                 assert value == other[key], key
 
 
+@pytest.mark.slow
 def test_background_evaluations_give_the_same_eval_log_and_a_resume_re_runs_the_one_after_its_checkpoint(
     smoke_run, tmp_path, monkeypatch
 ):
@@ -130,6 +134,7 @@ def test_background_evaluations_give_the_same_eval_log_and_a_resume_re_runs_the_
     assert summary["eval_background"] is True and summary["final_success"] == rows[-1]["success"]
 
 
+@pytest.mark.slow
 def test_a_failing_evaluation_process_says_what_failed():
     import functools
 
@@ -150,6 +155,7 @@ def test_a_failing_evaluation_process_says_what_failed():
 
 
 @pytest.mark.parametrize("which", ["env", "eval"])
+@pytest.mark.slow
 def test_a_child_process_that_dies_names_itself_and_the_flag_that_avoids_it(which):
     # the child cannot build its envs (no such task) and dies: the next request says which process exited,
     # with its exit code, and the flag that keeps its work in the trainer's process (not a bare EOFError)

@@ -12,6 +12,7 @@ SCRIPTS = sorted(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
+@pytest.mark.slow
 def test_help_of_every_console_script(script):
     exe = Path(sys.executable).parent / script
     proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=300)

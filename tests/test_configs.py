@@ -36,6 +36,7 @@ def test_configs_are_the_four_kinds():
 
 
 @pytest.mark.parametrize("path", CLI_CONFIGS, ids=lambda p: f"{p.parent.name}/{p.name}")
+@pytest.mark.slow
 def test_shipped_config_parses(path):
     classes = config_classes()
     assert path.parent.name in classes, f"no config class known for configs/{path.parent.name}/"

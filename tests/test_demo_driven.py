@@ -44,6 +44,7 @@ def test_actor_recorded_goals_trains_the_actor_at_the_recorded_goals_and_the_cri
     assert split["bc_mse"] != pytest.approx(hindsight["bc_mse"])
 
 
+@pytest.mark.slow
 def test_separate_bc_actor_clones_the_demos_at_their_recorded_goals_offline_then_freezes():
     from lerobot_o2o.policies.batch import Batch
 

@@ -188,6 +188,7 @@ def test_spatial_softmax_reads_the_position_of_what_a_map_lights_up():
     assert torch.allclose(readout(maps), torch.tensor([[1.0, -0.5], [0.0, 0.0]]), atol=1e-4)
 
 
+@pytest.mark.slow
 def test_keypoint_encoder_has_its_readout_and_reloads_with_identical_features(frames, tmp_path):
     config = tiny_config(readout="spatial_softmax", num_keypoints=6, updates=4)
     result = pretrain(config, frames.stacked(CAMERAS), log_every=2, progress=False)
@@ -204,6 +205,7 @@ def test_keypoint_encoder_has_its_readout_and_reloads_with_identical_features(fr
 
 
 @pytest.mark.parametrize("name", ["action", "environment_state", "hindsight_goal"])
+@pytest.mark.slow
 def test_an_auxiliary_head_learns_its_per_frame_target_and_needs_it(frames, name):
     stacked = frames.stacked(CAMERAS)
     # A target the image determines: each view's mean brightness, so the head can learn it; the
@@ -227,6 +229,7 @@ def test_an_auxiliary_head_learns_its_per_frame_target_and_needs_it(frames, name
 _ARG = {"action": "actions", "environment_state": "environment_state", "hindsight_goal": "hindsight_goal"}
 
 
+@pytest.mark.slow
 def test_the_hindsight_head_learns_from_the_labelled_frames_and_ignores_the_rest(frames):
     stacked = frames.stacked(CAMERAS)
     brightness = stacked.float().mean(dim=(2, 3)).reshape(len(stacked), 3, 3).mean(-1) / 255.0 - 0.5
@@ -278,6 +281,7 @@ def test_logits_put_each_anchor_against_every_key_of_the_batch():
     assert torch.all(logits.max(1).values == 0)
 
 
+@pytest.mark.slow
 def test_contrastive_loss_falls_below_chance_on_a_tiny_dataset(trained):
     history = trained.history
     chance = math.log(TINY["batch_size"])
@@ -423,6 +427,7 @@ def test_image_size_below_crop_size_is_refused():
 
 
 # -- the CLI -------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_cli_pretrains_and_writes_the_output_folder(dataset_root, tmp_path, capsys):
     out = tmp_path / "encoder"
     args = [f"--dataset.root={dataset_root}", f"--output_dir={out}", "--curl.updates=4", "--log_every=2"]
@@ -609,6 +614,7 @@ def test_encoder_push_then_pull_by_repo_id_gives_identical_features(local_hub, c
         FrozenEncoder.from_pretrained("o2o-tests/never-pushed")
 
 
+@pytest.mark.slow
 def test_cli_pushes_to_the_hub(local_hub, dataset_root, tmp_path, capsys):
     out = tmp_path / "pushed"
     args = [f"--dataset.root={dataset_root}", f"--output_dir={out}", "--curl.updates=1"]
@@ -618,6 +624,7 @@ def test_cli_pushes_to_the_hub(local_hub, dataset_root, tmp_path, capsys):
     assert pulled.config.updates == 1 and pulled.cameras == CAMERAS
 
 
+@pytest.mark.slow
 def test_the_reconstruction_auxiliary_targets_the_pooled_global_view_and_learns_it():
     from lerobot_o2o.encoders.pretrain import global_view_targets
 

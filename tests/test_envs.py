@@ -82,6 +82,7 @@ def test_wrist_view_moves_with_the_gripper_and_sees_the_fingers_close(envs):
     assert np.abs(obs["pixels"]["wrist"].astype(int) - opened).mean() > 1.0  # the fingers moved in view
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_observations():
     a, b = O2OFetchEnv("push", image_size=SIZE), O2OFetchEnv("push", image_size=SIZE)
     rng = np.random.default_rng(0)
@@ -135,6 +136,7 @@ def test_bad_options_fail_early_with_the_fix(kwargs, message):
         O2OFetchEnv(**kwargs)
 
 
+@pytest.mark.slow
 def test_registered_gym_ids_pass_the_env_checker_and_time_limit():
     env = gym.make(gym_id("reach"), image_size=SIZE)
     check_env(env.unwrapped)
@@ -159,6 +161,7 @@ def _make_reach():
     return gym.make("lerobot_o2o/FetchReach-v4", image_size=SIZE)
 
 
+@pytest.mark.slow
 def test_async_vector_env_with_two_workers():
     vec = gym.vector.AsyncVectorEnv([_make_reach, _make_reach], context="spawn")
     obs, _ = vec.reset(seed=[0, 1])
@@ -224,6 +227,7 @@ def test_stage_metrics_follow_an_expert_through_the_task_and_a_still_arm_nowhere
     assert list(_stages("reach", lambda state: np.zeros(4), 0)) == ["at_goal"]
 
 
+@pytest.mark.slow
 def test_episodes_evaluated_side_by_side_equal_one_at_a_time():
     from lerobot_o2o.rl.evaluate import evaluate, make_policy_env, stack_observations
 
@@ -246,6 +250,7 @@ def test_episodes_evaluated_side_by_side_equal_one_at_a_time():
         env.close()
 
 
+@pytest.mark.slow
 def test_the_rig_shows_the_block_and_the_goal_at_reset():
     # the shipped rig's floor (benchmarks/visibility.py measures it over every demo frame: block and goal
     # >= 40 px, visible in >= 94% of frames): at reset the fixed global view shows the block and the goal
@@ -271,6 +276,7 @@ def test_the_rig_shows_the_block_and_the_goal_at_reset():
         paper.close()
 
 
+@pytest.mark.slow
 def test_the_rig_changes_pixels_only():
     # markers are sites: the same actions give the same states under every rig, and the frames differ
     from lerobot_o2o.envs.cameras import RIGS
@@ -293,6 +299,7 @@ def test_the_rig_changes_pixels_only():
         O2OFetchEnv("reach", camera_rig="side")
 
 
+@pytest.mark.slow
 def test_the_unmarked_rig_draws_no_goal_and_hindsight_refuses_views_that_show_one():
     # for a policy given the goal as a vector: a drawn goal would contradict HER's relabelled goals
     from lerobot_o2o.envs.cameras import check_views_hide_goal

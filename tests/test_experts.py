@@ -41,6 +41,7 @@ def task_env(request):
     env.close()
 
 
+@pytest.mark.slow
 def test_expert_succeeds_at_final_step_on_unseen_seeds(task_env):
     task, env = task_env
     expert = make_expert(task)
@@ -57,6 +58,7 @@ def test_expert_actions_are_float32_4d_within_bounds(task_env):
             assert np.all(np.abs(action) <= 1.0)
 
 
+@pytest.mark.slow
 def test_non_expert_reach_success_is_degraded_to_a_loose_band():
     env = gym.make(STOCK_GYM_IDS["reach"])
     non_expert = make_expert("reach", "non_expert", seed=0)

@@ -102,6 +102,7 @@ def test_save_and_load_give_identical_actions(tmp_path):
     assert loaded.log_alpha.item() == pytest.approx(policy.log_alpha.item())
 
 
+@pytest.mark.slow
 def test_trainer_runs_ferm_sac_end_to_end(tmp_path):
     from lerobot_o2o.rl.trainer import DatasetConfig, EvalConfig, TrainConfig, train
 

@@ -153,6 +153,7 @@ def test_bad_fine_tuning_configs_are_refused(tmp_path):
         pixel_policy(tmp_path, frozen_conv_layers=5)
 
 
+@pytest.mark.slow
 def test_trainer_fine_tunes_end_to_end_and_the_policy_reloads_with_its_encoder(tmp_path):
     from trainer_helpers import small_config
 

@@ -34,6 +34,7 @@ def _assert_same_dataset(pulled: LeRobotDataset, original_root: Path) -> None:
         assert torch.equal(first[key], value) if isinstance(value, torch.Tensor) else first[key] == value, key
 
 
+@pytest.mark.slow
 def test_dataset_push_then_pull_by_tag_and_by_branch_is_byte_identical(
     local_hub, tiny_lerobot_dataset, tmp_path
 ):
@@ -59,6 +60,7 @@ def test_dataset_push_then_pull_by_tag_and_by_branch_is_byte_identical(
     assert HfApi().list_repo_refs(repo_id, repo_type="dataset").tags[0].target_commit == commit
 
 
+@pytest.mark.slow
 def test_pull_refreshes_a_root_that_holds_an_older_revision(local_hub, make_tiny_lerobot_dataset, tmp_path):
     repo_id, root = "o2o-tests/refreshed", tmp_path / "pulled"
     push_dataset(make_tiny_lerobot_dataset("first", num_episodes=2), repo_id)
@@ -68,6 +70,7 @@ def test_pull_refreshes_a_root_that_holds_an_older_revision(local_hub, make_tiny
     assert pull_dataset(repo_id, revision="main", root=root, video_backend="pyav").num_episodes == 3
 
 
+@pytest.mark.slow
 def test_dataset_push_to_a_new_branch_of_a_new_repo(local_hub, tiny_lerobot_dataset, tmp_path):
     _, root = tiny_lerobot_dataset
     repo_id = "o2o-tests/on-a-branch"
@@ -160,6 +163,7 @@ def test_pull_of_a_repo_without_a_dataset_says_so_in_one_line(local_hub, revisio
     _one_line(error)
 
 
+@pytest.mark.slow
 def test_pull_refuses_a_revision_lerobot_would_rewrite(local_hub, tiny_lerobot_dataset):
     _, root = tiny_lerobot_dataset
     commit = push_dataset(root, "o2o-tests/rewritten")
@@ -200,6 +204,7 @@ def test_cli_exits_2_with_a_one_line_message(local_hub, args, message, capsys):
     assert stderr.startswith("lerobot-o2o-hub: error:") and message in stderr and "\n" not in stderr
 
 
+@pytest.mark.slow
 def test_cli_pushes_and_pulls(local_hub, tiny_lerobot_dataset, tmp_path, capsys):
     _, root = tiny_lerobot_dataset
     hub_cli.main(["--action=push", "--repo_id=o2o-tests/cli", f"--root={root}"])
@@ -211,6 +216,7 @@ def test_cli_pushes_and_pulls(local_hub, tiny_lerobot_dataset, tmp_path, capsys)
     _assert_same_files(root, tmp_path / "pulled")
 
 
+@pytest.mark.slow
 def test_recorded_dataset_round_trips_with_its_card_and_episode_metadata(local_hub, tmp_path):
     from huggingface_hub import hf_hub_download
 
@@ -248,6 +254,7 @@ def _saved_policy(folder: Path) -> Path:
     return folder
 
 
+@pytest.mark.slow
 def test_policy_push_then_pull_is_byte_identical_and_loads(local_hub, tmp_path, capsys):
     from lerobot_o2o.data.hub import pull_policy, push_policy
     from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 
+@pytest.mark.slow
 def test_plugin_discovery_registers_the_env_type_without_flags():
     # A fresh interpreter, exactly what lerobot-train / lerobot-eval do at start-up: no discover flag.
     code = (

@@ -84,5 +84,6 @@ def test_a_lerobot_train_checkpoint_that_does_not_fit_the_runs_policy_is_bad_inp
     assert not (tmp_path / "run").exists() and not (tmp_path / "run2").exists()  # nothing half-written
 
 
+@pytest.mark.slow
 def test_lerobot_eval_evaluates_the_trained_policy(smoke_run, tmp_path):
     run_lerobot_eval(smoke_run / "policy", tmp_path / "eval", 2, "--env.obs_type=state")

@@ -19,6 +19,7 @@ def test_every_task_has_a_shipped_policy():
 
 
 @pytest.mark.parametrize("model", MODELS, ids=lambda p: p.name)
+@pytest.mark.slow
 def test_a_shipped_policy_runs_in_lerobot_eval_and_succeeds(model, tmp_path):
     config = json.loads((model / "config.json").read_text())
     shipped = json.loads((model / "eval.json").read_text())
@@ -32,6 +33,7 @@ def test_a_shipped_policy_runs_in_lerobot_eval_and_succeeds(model, tmp_path):
     assert overall["n_episodes"] == 3 and overall["pc_success"] >= 66  # 2 of 3 at least (99% on 100)
 
 
+@pytest.mark.slow
 def test_the_readmes_python_example_runs_a_shipped_policy():
     # the README's "load it in Python" block, exactly as a user would paste it
     import re

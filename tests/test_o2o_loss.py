@@ -131,6 +131,7 @@ def test_exploration_is_exactly_the_policy_offline_and_random_actions_follow_the
         assert far.mean() == pytest.approx(scale * 0.5 * p_far, abs=0.03)
 
 
+@pytest.mark.slow
 def test_conservative_gap_is_logsumexp_over_candidates_minus_q_on_the_data_and_pushes_unseen_q_down():
     b = feature_batch()
     policy = state_policy(trials=O2OTrials(conservative_weight=1.0, conservative_actions=0))  # pi(s) alone

@@ -83,6 +83,7 @@ def test_an_env_of_another_task_or_image_size_is_named_when_acting():
     assert np.isfinite(pixels.select_action(obs).numpy()).all()  # its own inputs act
 
 
+@pytest.mark.slow
 def test_lerobot_eval_on_a_damaged_policy_folder_says_so_in_one_line(tmp_path):
     folder = _copy("reach_state", tmp_path)
     weights = folder / "model.safetensors"

@@ -23,6 +23,7 @@ def reach_dataset(tmp_path_factory):
     return record(spec, repo_id="test/reach_expert", root=root)
 
 
+@pytest.mark.slow
 def test_dataset_round_trips_through_plain_lerobot_dataset(reach_dataset):
     ds = LeRobotDataset("test/reach_expert", root=reach_dataset.root, video_backend="pyav")
     assert ds.num_episodes == 2 and ds.num_frames == 100
@@ -68,6 +69,7 @@ def test_episode_metadata_records_success_and_seed(reach_dataset):
     assert "expert" in card and "successful episodes only" in card and "lerobot-o2o-record" in card
 
 
+@pytest.mark.slow
 def test_non_expert_dataset_keeps_failed_episodes(tmp_path):
     spec = RecordingSpec(task="reach", mode="non_expert", num_episodes=3, seed=0, image_size=SIZE)
     ds = record(spec, repo_id="test/reach_non_expert", root=tmp_path / "ne")
@@ -76,6 +78,7 @@ def test_non_expert_dataset_keeps_failed_episodes(tmp_path):
     assert not all(ds.meta.episodes["success"])  # ~20% success: failures are kept
 
 
+@pytest.mark.slow
 def test_existing_folder_needs_overwrite(tmp_path, reach_dataset):
     root = tmp_path / "ds"
     root.mkdir()
@@ -86,6 +89,7 @@ def test_existing_folder_needs_overwrite(tmp_path, reach_dataset):
     assert ds.num_episodes == 1
 
 
+@pytest.mark.slow
 def test_interrupted_recording_leaves_no_loadable_dataset(tmp_path, monkeypatch):
     from lerobot_o2o import experts
 
@@ -117,6 +121,7 @@ def test_interrupted_recording_leaves_no_loadable_dataset(tmp_path, monkeypatch)
     assert ds.num_episodes == 1 and not (tmp_path / ".killed.partial").exists()
 
 
+@pytest.mark.slow
 def test_expert_that_keeps_failing_stops_with_a_message(tmp_path, monkeypatch):
     from lerobot_o2o import experts
 
@@ -155,6 +160,7 @@ def test_cli_rejects_bad_input_with_one_line(args, message, capsys, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_small_frames_pretrain_an_encoder_that_crops_less(reach_dataset, tmp_path, capsys):
     from lerobot_o2o.encoders import FrozenEncoder
     from lerobot_o2o.scripts import pretrain as pretrain_cli
@@ -172,6 +178,7 @@ def test_small_frames_pretrain_an_encoder_that_crops_less(reach_dataset, tmp_pat
     assert features.shape == (1, 32) and torch.isfinite(features).all()  # the three views stacked
 
 
+@pytest.mark.slow
 def test_cli_refuses_an_existing_folder_before_rendering(tmp_path):
     (tmp_path / "x").mkdir()
     proc = subprocess.run(
@@ -187,6 +194,7 @@ def test_cli_refuses_an_existing_folder_before_rendering(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_cli_records_with_a_json_config(tmp_path, capsys):
     config = tmp_path / "cfg.json"
     config.write_text(json.dumps({"task": "reach", "num_episodes": 1, "image_size": SIZE}))
@@ -221,6 +229,7 @@ def test_cli_into_an_existing_folder_exits_2_with_one_line_and_leaves_it_as_it_w
     assert [p.name for p in root.iterdir()] == ["mine.txt"] and (root / "mine.txt").read_text() == "kept"
 
 
+@pytest.mark.slow
 def test_cli_with_an_expert_that_keeps_failing_exits_2_and_writes_nothing(tmp_path, monkeypatch, capsys):
     from lerobot_o2o import experts
 

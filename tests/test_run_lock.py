@@ -42,6 +42,7 @@ def test_a_lock_is_reentrant_within_a_process_and_left_by_a_kill_as_a_free_file(
     assert not lock_path(run).exists()
 
 
+@pytest.mark.slow
 def test_a_second_train_on_a_running_directory_is_refused_in_one_line(tmp_path, capsys):
     out = tmp_path / "run"
     with held_by_another_process(out) as holder:

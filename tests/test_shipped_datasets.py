@@ -30,6 +30,7 @@ def test_shipped_dataset_loads_offline_with_ten_three_camera_episodes(name):
     assert info["spec"]["image_size"] == 100 and info["episodes"] == 10
 
 
+@pytest.mark.slow
 def test_shipped_frames_match_this_simulator():
     # Same-seed renders differ between MuJoCo versions: the pinned version must reproduce the shipped pixels.
     from lerobot_o2o.envs import O2OFetchEnv

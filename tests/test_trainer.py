@@ -46,6 +46,7 @@ def test_offline_to_online_smoke_run_writes_logs_curve_and_a_lerobot_policy(smok
     assert (out / "policy" / "policy_preprocessor.json").exists()
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_and_the_schedule_continues(smoke_run, tmp_path, monkeypatch):
     # killed inside the transition, after a checkpoint taken mid-episode (env step 30 of a 50-step
     # episode), and resumed: every evaluation equals the uninterrupted run's (smoke_run, the same config)
@@ -74,6 +75,7 @@ def test_killed_run_resumes_and_the_schedule_continues(smoke_run, tmp_path, monk
     assert rows[1]["phase"] == "transition" and rows == uninterrupted
 
 
+@pytest.mark.slow
 def test_run_killed_in_the_offline_phase_resumes_from_its_offline_checkpoint(tmp_path, monkeypatch):
     from lerobot_o2o.rl import trainer as trainer_module
 
@@ -102,6 +104,7 @@ def test_run_killed_in_the_offline_phase_resumes_from_its_offline_checkpoint(tmp
     assert int(O2OTD3Policy.from_pretrained(out / "policy").num_updates) == 80
 
 
+@pytest.mark.slow
 def test_resume_with_a_changed_config_is_refused(tmp_path):
     from lerobot_o2o.rl.trainer import train
 
@@ -151,6 +154,7 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
     assert torch_threads(pixels) == 3
 
 
+@pytest.mark.slow
 def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tmp_path):
     from lerobot_o2o.rl.trainer import train
 
@@ -179,6 +183,7 @@ def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tm
         train(cfg)
 
 
+@pytest.mark.slow
 def test_branch_starts_a_new_run_from_another_runs_checkpoint_with_changed_settings(smoke_run, tmp_path):
     from lerobot_o2o.rl.trainer import train
 
@@ -215,6 +220,7 @@ def test_branch_starts_a_new_run_from_another_runs_checkpoint_with_changed_setti
         train(small_config(tmp_path / "none", branch_from=str(tmp_path / "nowhere")))
 
 
+@pytest.mark.slow
 def test_the_end_of_offline_checkpoint_is_kept_and_online_variants_branch_from_it(smoke_run, tmp_path):
     from lerobot_o2o.rl.trainer import train
 
@@ -234,6 +240,7 @@ def test_the_end_of_offline_checkpoint_is_kept_and_online_variants_branch_from_i
     assert not (out / "offline_checkpoint").exists()  # a branch's offline phase is its source's
 
 
+@pytest.mark.slow
 def test_a_run_killed_before_keeping_its_offline_checkpoint_keeps_it_on_resume(smoke_run, tmp_path):
     import shutil
 
@@ -257,6 +264,7 @@ def test_existing_output_dir_needs_resume(tmp_path):
         train(small_config(tmp_path / "run"))
 
 
+@pytest.mark.slow
 def test_dataset_without_rewards_is_refused(tmp_path, tiny_lerobot_dataset):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -280,6 +288,7 @@ def test_dataset_without_rewards_is_refused(tmp_path, tiny_lerobot_dataset):
         train(cfg)
 
 
+@pytest.mark.slow
 def test_updates_per_step_keeps_the_schedule_on_env_steps(tmp_path):
     from lerobot_o2o.rl.trainer import train
 
@@ -289,6 +298,7 @@ def test_updates_per_step_keeps_the_schedule_on_env_steps(tmp_path):
     assert rows[-1]["update"] == 20 + 2 * 60
 
 
+@pytest.mark.slow
 def test_demo_resets_start_that_share_of_episodes_from_demo_states_and_count_them_apart(tmp_path):
     from lerobot_o2o.rl.trainer import train
 

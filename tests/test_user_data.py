@@ -82,6 +82,7 @@ def user_dataset(tmp_path_factory):
     return make_dataset(tmp_path_factory.mktemp("user") / "my_reach")
 
 
+@pytest.mark.slow
 def test_training_on_a_dataset_made_with_lerobots_own_api(user_dataset, tmp_path):
     from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
 
@@ -113,12 +114,14 @@ def test_a_dataset_root_that_does_not_exist_is_reported_without_a_network_call(t
     )
 
 
+@pytest.mark.slow
 def test_a_dataset_without_rewards_is_refused(tmp_path, capsys):
     root = make_dataset(tmp_path / "no_reward", with_reward=False)
     args = [f"--config_path={RECIPE}", f"--dataset.root={root}"]
     _fails(capsys, args, tmp_path / "run", "has no 'next.reward' feature")
 
 
+@pytest.mark.slow
 def test_a_dataset_of_another_task_is_refused(tmp_path, capsys):
     push = ROOT / "datasets" / "push_expert"
     _fails(
@@ -137,6 +140,7 @@ def test_a_dataset_of_another_task_is_refused(tmp_path, capsys):
     )
 
 
+@pytest.mark.slow
 def test_a_dataset_with_a_nan_or_an_out_of_range_action_is_refused_before_any_work(tmp_path, capsys):
     for value, message in (
         (
@@ -149,12 +153,14 @@ def test_a_dataset_with_a_nan_or_an_out_of_range_action_is_refused_before_any_wo
         _fails(capsys, [f"--config_path={RECIPE}", f"--dataset.root={root}"], tmp_path / "run", message)
 
 
+@pytest.mark.slow
 def test_demo_resets_need_the_demos_reset_seeds(user_dataset, tmp_path, capsys):
     # LeRobot's own API records no reset seed, so its demos cannot be replayed in the simulator
     args = [f"--config_path={RECIPE}", f"--dataset.root={user_dataset}", "--demo_reset_ratio=0.25"]
     _fails(capsys, args, tmp_path / "run", "does not record (the episodes' 'seed'")
 
 
+@pytest.mark.slow
 def test_invalid_numbers_are_refused_at_parse_time(tmp_path, capsys):
     for flag, message in (
         ("--online_steps=-5", "--online_steps=-5: use 0 or more"),
@@ -163,6 +169,7 @@ def test_invalid_numbers_are_refused_at_parse_time(tmp_path, capsys):
         _fails(capsys, [f"--config_path={RECIPE}", flag], tmp_path / "run", message)
 
 
+@pytest.mark.slow
 def test_a_damaged_dataset_names_the_file(user_dataset, tmp_path, capsys):
     broken = tmp_path / "broken"
     shutil.copytree(user_dataset, broken)
@@ -172,6 +179,7 @@ def test_a_damaged_dataset_names_the_file(user_dataset, tmp_path, capsys):
     _fails(capsys, args, tmp_path / "run", f"{parquet} is not a readable parquet file")
 
 
+@pytest.mark.slow
 def test_pixels_from_another_camera_rig_are_refused(tmp_path, capsys):
     # a dataset recorded before the workspace rig (its recording note names no rig: the paper's), or an
     # encoder pretrained on such frames, would show the policy other views than the env renders
