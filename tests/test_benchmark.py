@@ -255,6 +255,10 @@ def run_tiny_pixel_cell(tmp_path, method, cameras=("global", "wrist", "goal")):
             "--checkpoint_every=20",
             "--num_crops=1",
             "--batch_size=16",
+            # in this process: spawning the env and evaluation processes would cost more than the cell
+            # (tests/test_child_processes.py covers them)
+            "--env_process=false",
+            "--eval.background=false",
         ],
     )
     return O2OTD3Policy.from_pretrained(tmp_path / "runs" / "reach" / method / "seed0" / "policy")

@@ -161,7 +161,8 @@ def test_trainer_fine_tunes_end_to_end_and_the_policy_reloads_with_its_encoder(t
 
     curl = CurlConfig(num_filters=4, feature_dim=16, readout="spatial_softmax", num_keypoints=8, updates=0)
     save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
-    cfg = small_config(tmp_path / "run")
+    cfg = small_config(tmp_path / "run", env_process=False)  # child processes: their own tests
+    cfg.eval.background = False
     cfg.online_steps, cfg.checkpoint_every = 20, 20
     cfg.eval.every, cfg.eval.episodes = 20, 1
     cfg.policy.offline_steps, cfg.policy.transition_steps = 5, 10

@@ -385,7 +385,8 @@ def test_pixel_mode_trains_on_frozen_encoder_features_and_reloads_without_the_en
 
     curl = CurlConfig(num_filters=4, feature_dim=16, updates=0)  # tiny and untrained: this tests plumbing
     save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
-    cfg = small_config(tmp_path / "run", num_crops=2)
+    cfg = small_config(tmp_path / "run", num_crops=2, env_process=False)  # child processes: their own tests
+    cfg.eval.background = False
     cfg.online_steps, cfg.checkpoint_every = 20, 20
     cfg.eval.every, cfg.eval.episodes = 20, 1
     cfg.policy.offline_steps, cfg.policy.transition_steps = 5, 10
