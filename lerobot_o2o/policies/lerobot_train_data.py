@@ -82,7 +82,14 @@ class PolicyFrames(Dataset):
         self.columns = _decode(
             dataset, [*self.keys, *(k for k in FRAME_COLUMNS if k in features)], self.images
         )
-        self.next_row, self.next_is_pad = self._successors(dataset)
+        self.next_row, next_is_pad = self._successors(dataset)
+        self.is_pad = torch.stack([torch.zeros_like(next_is_pad), next_is_pad], 1)
+        # the states' (o_t, o_t+1) pairs made once: an item is then a few row reads (frames stay single)
+        self.pairs = {
+            k: torch.stack([self.columns[k], self.columns[k][self.next_row]], 1)
+            for k in self.keys
+            if k not in self.images
+        }
         self.tasks = [meta.tasks.iloc[int(i)].name for i in self.columns["task_index"]]
 
     def _successors(self, dataset) -> tuple[torch.Tensor, torch.Tensor]:
@@ -98,16 +105,15 @@ class PolicyFrames(Dataset):
     def __len__(self) -> int:
         return len(self.columns["index"])
 
-    def _value(self, key: str, row: int) -> torch.Tensor:
-        value = self.columns[key][row]
-        return value.float().div(255) if key in self.images else value.clone()
-
     def __getitem__(self, idx: int) -> dict[str, Any]:
-        nxt = int(self.next_row[idx])
-        item: dict[str, Any] = {k: self._value(k, idx) for k in FRAME_COLUMNS if k in self.columns}
+        item: dict[str, Any] = {k: self.columns[k][idx] for k in FRAME_COLUMNS if k in self.columns}
         for key in self.keys:
-            item[key] = torch.stack([self._value(key, idx), self._value(key, nxt)])
-            item[f"{key}_is_pad"] = torch.tensor([False, bool(self.next_is_pad[idx])])
+            if key in self.images:  # ToTensor's x / 255 of the stored uint8 frames
+                rows = torch.stack([self.columns[key][idx], self.columns[key][self.next_row[idx]]])
+                item[key] = rows.float().div(255)
+            else:
+                item[key] = self.pairs[key][idx]
+            item[f"{key}_is_pad"] = self.is_pad[idx]
         item["task"] = self.tasks[idx]
         return item
 
