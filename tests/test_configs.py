@@ -26,10 +26,11 @@ CLI_CONFIGS = sorted(
 )
 
 
-def test_configs_are_the_four_kinds():
-    # recipes/ (shipped), paper/ (Table I), trials/ (experiments), data/ (record, pretrain): nothing else
+def test_configs_are_the_four_kinds_and_lerobots_actor_learner():
+    # recipes/ (shipped), paper/ (Table I), trials/ (experiments), data/ (record, pretrain), and lerobot_rl/
+    # (the recipes under LeRobot's learner and actor): nothing else
     kinds = {p.relative_to(CONFIGS).parts[0] for p in CONFIGS.rglob("*.json")}
-    assert kinds == {"recipes", "paper", "trials", "data"}
+    assert kinds == {"recipes", "paper", "trials", "data", "lerobot_rl"}
     assert {p.parent.name for p in CONFIGS.glob("paper/*/*.json")} == {"tasks", "methods"}
     assert {p.parent.name for p in CONFIGS.glob("data/*/*.json")} == {"record", "pretrain"}
     assert not list(CONFIGS.glob("*.json")) and not list(CONFIGS.glob("paper/*.json"))
@@ -140,3 +141,25 @@ def test_each_shipped_recipe_resolves_to_what_its_committed_cells_ran(recipe, ce
             "torch_threads",  # the machine's CPU threads (0 = auto), not the method
         }
         assert {k for k in top if ran.get(k) != shipped[k]} == set(), path.parent.name
+
+
+# what lerobot.rl cannot take from a recipe, or takes under its own name
+LEROBOT_RL_ONLY = {"type", "her_ratio", "device", "push_to_hub", "online_steps", "online_buffer_capacity"}
+LEROBOT_RL_ONLY |= {"offline_buffer_capacity", "actor_learner_config", "encoder_path"}
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "pick_and_place"])
+def test_each_lerobot_rl_config_is_its_state_recipe_without_her(task):
+    recipe = json.loads((CONFIGS / "recipes" / f"{task}_state.json").read_text())
+    rl = json.loads((CONFIGS / "lerobot_rl" / f"{task}.json").read_text())
+    same = {k: v for k, v in recipe["policy"].items() if k not in LEROBOT_RL_ONLY}
+    assert {k: rl["policy"][k] for k in same} == same
+    assert set(rl["policy"]) - set(recipe["policy"]) <= LEROBOT_RL_ONLY
+    assert (rl["policy"]["type"], rl["policy"]["her_ratio"], rl["algorithm"]["type"]) == (
+        "o2o_td3_rl",
+        0.0,
+        "o2o_td3",
+    )
+    assert rl["policy"]["online_steps"] == recipe["online_steps"] and rl["batch_size"] == recipe["batch_size"]
+    assert rl["online_ratio"] == pytest.approx(1 - recipe["demo_ratio"])
+    assert rl["dataset"]["repo_id"] == recipe["dataset"]["repo_id"] and rl["env"]["task"] == task

@@ -17,9 +17,21 @@ def test_ruff(command):
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
-# Data flows one way: scripts -> bench -> rl -> policies -> encoders -> data -> envs (utils and errors
+# Data flows one way: scripts -> bench -> lerobot_rl -> rl -> policies -> encoders -> data -> envs (utils and errors
 # are below everything). A module imports only from its own layer or the layers after it.
-LAYERS = ["scripts", "bench", "rl", "policies", "encoders", "data", "experts", "envs", "utils", "errors"]
+LAYERS = [
+    "scripts",
+    "bench",
+    "lerobot_rl",
+    "rl",
+    "policies",
+    "encoders",
+    "data",
+    "experts",
+    "envs",
+    "utils",
+    "errors",
+]
 
 
 def test_imports_flow_one_way():

@@ -1,0 +1,190 @@
+"""The actor for this package's Fetch tasks on LeRobot's transport (state or pixels, headless):
+
+    python -m lerobot.rl.learner --policy.discover_packages_path=lerobot_policy_o2o \\
+        --config_path=configs/lerobot_rl/reach.json
+    python -m lerobot_o2o.lerobot_rl.actor --config_path=configs/lerobot_rl/reach.json
+
+LeRobot's own actor (``python -m lerobot.rl.actor``) builds gym_manipulator's envs (gym_hil's sims, a robot
+and its teleoperator); this one builds the ``o2o_fetch`` env the policy reads and acts as
+``lerobot-o2o-train``'s collector does: the behaviour policy at schedule time ``t = offline_steps + env step``
+(``explore_batch``: g(t)'s exploration, IBRL's choice between the actors). It takes its first step once the
+learner's weights have ended the offline phase, streams its transitions every 10 steps, and loads the
+latest weights between episodes. The gRPC clients are LeRobot's (``lerobot.rl.actor``).
+"""
+
+import logging
+import os
+import sys
+import time
+from queue import Queue
+from threading import Thread
+
+import numpy as np
+import torch
+
+import lerobot_policy_o2o  # noqa: F401  (o2o_fetch, o2o_td3_rl and, once lerobot.rl is loaded, o2o_td3)
+
+
+def main() -> None:
+    from lerobot.configs import parser
+    from lerobot.utils.import_utils import require_package
+
+    require_package("grpcio", extra="hilserl", import_name="grpc")
+    import lerobot.rl.algorithms  # noqa: F401  (before the plugin registers o2o_td3)
+    from lerobot.rl.train_rl import TrainRLServerPipelineConfig
+
+    from lerobot_o2o.lerobot_rl.algorithm import install
+
+    install()
+
+    @parser.wrap()  # LeRobot's --config_path / --key=value parsing
+    def actor_cli(cfg: TrainRLServerPipelineConfig) -> None:
+        run(cfg)
+
+    actor_cli()
+
+
+def run(cfg) -> None:
+    from pathlib import Path
+
+    from lerobot.rl.actor import (
+        establish_learner_connection,
+        learner_service_client,
+        receive_policy,
+        send_interactions,
+        send_transitions,
+    )
+    from lerobot.utils.process import ProcessSignalHandler
+    from lerobot.utils.utils import init_logging
+
+    from lerobot_o2o.errors import ConfigError
+
+    # its own run directory beside the learner's (LeRobot refuses an existing one; one writer per directory)
+    cfg.output_dir = Path(f"{cfg.output_dir}_actor")
+    cfg.validate()
+    if cfg.policy.concurrency.actor != "threads":
+        raise ConfigError("this actor runs its transport in threads: set --policy.concurrency.actor=threads")
+    os.makedirs(os.path.join(cfg.output_dir, "logs"), exist_ok=True)
+    init_logging(log_file=os.path.join(cfg.output_dir, "logs", f"actor_{cfg.job_name}.log"))
+    shutdown_event = ProcessSignalHandler(use_threads=True).shutdown_event
+    al = cfg.policy.actor_learner_config
+    client, channel = learner_service_client(host=al.learner_host, port=al.learner_port)
+    if not establish_learner_connection(client, shutdown_event):
+        sys.exit(
+            f"actor: error: no learner answers at {al.learner_host}:{al.learner_port}: start "
+            "python -m lerobot.rl.learner with the same config first"
+        )
+    queues = {"parameters": Queue(), "transitions": Queue(), "interactions": Queue()}
+    threads = [
+        Thread(target=fn, args=(cfg, queues[name], shutdown_event, client, channel), daemon=True)
+        for fn, name in (
+            (receive_policy, "parameters"),
+            (send_transitions, "transitions"),
+            (send_interactions, "interactions"),
+        )
+    ]
+    for thread in threads:
+        thread.start()
+    try:
+        act(cfg, shutdown_event, **queues)
+    finally:
+        shutdown_event.set()
+        for thread in threads:
+            thread.join(timeout=10)
+        channel.close()
+
+
+def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions: Queue) -> None:
+    """The collection loop: wait for the end-of-offline weights, then ``online_steps`` env steps."""
+    from lerobot.policies import make_policy, make_pre_post_processors
+    from lerobot.rl.actor import push_transitions_to_transport_queue
+    from lerobot.rl.algorithms.factory import make_algorithm
+    from lerobot.transport.utils import python_object_to_bytes
+    from lerobot.utils.random_utils import set_seed
+
+    from lerobot_o2o.rl.evaluate import make_policy_env
+
+    set_seed(cfg.seed)
+    policy = make_policy(cfg=cfg.policy, env_cfg=cfg.env).eval()
+    algorithm = make_algorithm(cfg=cfg.algorithm, policy=policy)
+    preprocessor, _ = make_pre_post_processors(policy_cfg=cfg.policy, dataset_stats=cfg.policy.dataset_stats)
+    env = make_policy_env(
+        cfg.env.task, policy.config, image_size=cfg.env.image_size, camera_rig=cfg.env.camera_rig
+    )
+    keys = list(cfg.policy.input_features)
+    offline_steps = policy.config.offline_steps
+    rng = np.random.default_rng(cfg.seed)
+
+    def observe(obs) -> dict[str, torch.Tensor]:
+        from lerobot.envs.utils import preprocess_observation
+
+        from lerobot_o2o.rl.evaluate import stack_observations
+
+        batch = preprocessor(preprocess_observation(stack_observations([obs])))
+        return {k: batch[k] for k in keys}
+
+    def load_latest(block: bool) -> int | None:
+        """The newest weights the learner pushed, if any: loaded; returns the learner's env-step count."""
+        from lerobot.rl.queue import get_last_item_from_queue
+        from lerobot.transport.utils import bytes_to_state_dict
+
+        item = get_last_item_from_queue(parameters, block=block, timeout=1.0)
+        if item is None:
+            return None
+        weights = bytes_to_state_dict(item)
+        algorithm.load_weights(weights, device=cfg.policy.device)
+        logging.info("[ACTOR] weights of update %d loaded", int(policy.num_updates))
+        return int(weights["env_steps"])
+
+    logging.info("[ACTOR] waiting for the learner's end-of-offline weights (%d updates)", offline_steps)
+    start = 0
+    while int(policy.num_updates) < offline_steps or start is None:
+        if shutdown_event.is_set():
+            return
+        start = load_latest(block=True)
+    first, step = start, start
+    obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
+    batch, episode, episode_return = observe(obs), [], 0.0
+    started = time.perf_counter()
+    while step < cfg.policy.online_steps and not shutdown_event.is_set():
+        action = policy.explore_batch(batch, offline_steps + step + 1, rng)
+        obs, reward, terminated, truncated, info = env.step(action[0])
+        next_batch = observe(obs)
+        episode.append(
+            {
+                "state": {k: v.cpu() for k, v in batch.items()},
+                "action": torch.as_tensor(action),
+                "reward": float(reward),
+                "next_state": {k: v.cpu() for k, v in next_batch.items()},
+                "done": bool(terminated),
+                "truncated": bool(truncated),
+                "complementary_info": {},
+            }
+        )
+        batch, episode_return, step = next_batch, episode_return + float(reward), step + 1
+        if len(episode) == 10 or terminated or truncated:  # (soon after the hand-over: the learner waits)
+            push_transitions_to_transport_queue(episode, transitions)
+            episode = []
+        if terminated or truncated:
+            rate = (step - first) / max(time.perf_counter() - started, 1e-9)
+            message = {
+                "Episodic reward": episode_return,
+                "Interaction step": step,
+                "is_success": float(info.get("is_success", 0.0)),
+                "env_steps_per_s": rate,
+            }
+            interactions.put(python_object_to_bytes(message))
+            logging.info(
+                "[ACTOR] step %d: episode return %.1f, success %d",
+                step,
+                episode_return,
+                message["is_success"],
+            )
+            load_latest(block=False)
+            obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
+            batch, episode_return = observe(obs), 0.0
+    env.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,233 @@
+"""O2O-TD3 in LeRobot's actor–learner (``lerobot.rl``): the registry, the algorithm's clock and batches, the
+fast dataset conversion, and a learner and an actor over localhost gRPC."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "lerobot_rl" / "reach.json"
+
+
+@pytest.fixture(scope="module")
+def rl():
+    pytest.importorskip("grpc")
+    import lerobot.rl.algorithms  # noqa: F401
+
+    import lerobot_policy_o2o  # noqa: F401
+    from lerobot_o2o.lerobot_rl import algorithm
+
+    algorithm.install()
+    return algorithm
+
+
+def tiny_algorithm(rl, **policy):
+    from lerobot.policies import make_policy
+
+    import lerobot_policy_o2o  # noqa: F401
+    from lerobot_o2o.envs.configs import O2OFetchEnvConfig
+    from lerobot_o2o.lerobot_rl.configuration_o2o_td3_rl import O2OTD3RLConfig
+
+    fields = json.loads(CONFIG.read_text())["policy"]
+    fields = {k: v for k, v in fields.items() if k not in ("type", "actor_learner_config")}
+    cfg = O2OTD3RLConfig(
+        **(fields | {"hidden_dims": [32, 32], "offline_steps": 5, "transition_steps": 10} | policy)
+    )
+    p = make_policy(cfg, env_cfg=O2OFetchEnvConfig(task="reach", obs_type="state"))
+    algo = rl.O2OTD3Algorithm(p, rl.O2OTD3AlgorithmConfig(policy_config=cfg))
+    algo.make_optimizers_and_scheduler()
+    return algo
+
+
+def buffer(n: int, seed: int, capacity: int = 500):
+    from lerobot.rl.buffer import ReplayBuffer
+
+    g = torch.Generator().manual_seed(seed)
+    keys = ["observation.state", "observation.environment_state"]
+    buf = ReplayBuffer(capacity=capacity, device="cpu", state_keys=keys, optimize_memory=True)
+    for i in range(n):
+        state = {
+            "observation.state": torch.randn(1, 10, generator=g),
+            "observation.environment_state": torch.randn(1, 6, generator=g),
+        }
+        buf.add(state, torch.rand(1, 4, generator=g) * 2 - 1, -1.0, state, False, i % 50 == 49)
+    return buf
+
+
+class Mixer:
+    def __init__(self, online, offline, online_ratio=0.75):
+        self.online_buffer, self.offline_buffer, self.online_ratio = online, offline, online_ratio
+
+
+def test_the_shim_registers_o2o_td3_in_lerobots_rl_registry(rl):
+    """(The plugin's own path, discovery under ``python -m lerobot.rl.learner``, is the gRPC test's.)"""
+    from lerobot.configs import PreTrainedConfig
+    from lerobot.rl.algorithms.factory import get_algorithm_class, make_algorithm_config
+
+    assert get_algorithm_class("o2o_td3") is rl.O2OTD3Algorithm
+    assert get_algorithm_class("sac").__name__ == "SACAlgorithm"  # upstream's still answers
+    assert isinstance(make_algorithm_config("o2o_td3"), rl.O2OTD3AlgorithmConfig)
+    assert "o2o_td3_rl" in PreTrainedConfig.get_known_choices()
+
+
+def test_the_offline_phase_runs_on_the_dataset_alone_then_the_clock_follows_env_steps(rl):
+    algo = tiny_algorithm(rl)
+    offline, online = buffer(100, 0), buffer(0, 1)
+    it = algo.configure_data_iterator(Mixer(online, offline), batch_size=32)
+    assert algo.optimization_step == 5 and int(algo.policy.num_updates) == 5  # the offline phase, whole
+    # the state statistics are the dataset's (as lerobot-o2o-train fits them to the demos)
+    raw = torch.cat([offline.states[k][:100] for k in algo.policy.config.state_keys], -1)
+    assert torch.allclose(algo.policy.state_input.mean[:16], raw.mean(0), atol=1e-5)
+    stats = algo.update(it)  # no online transition yet: the last offline step again, on the dataset
+    assert stats.extra["schedule_t"] == 5 and algo.env_steps == 0
+    for _ in range(3):  # the actor's first transitions arrive
+        s = {"observation.state": torch.zeros(1, 10), "observation.environment_state": torch.zeros(1, 6)}
+        online.add(s, torch.zeros(1, 4), -1.0, s, False, False)
+    raw_batch = next(it)  # a young buffer gives fewer samples than asked: is_demo still matches
+    assert len(raw_batch["is_demo"]) == len(raw_batch["action"]) == 3 + 8
+    assert raw_batch["is_demo"].sum() == 8
+    stats = algo.update(it)
+    assert stats.extra["schedule_t"] == 5 + 3 and np.isfinite(stats.losses["critic_loss"])
+    assert algo.policy.schedule.phase(int(stats.extra["schedule_t"])) == "transition"
+
+
+def test_a_resumed_run_gets_the_policy_back_from_the_algorithm_state(rl):
+    a, b = tiny_algorithm(rl), tiny_algorithm(rl)
+    it = a.configure_data_iterator(Mixer(buffer(0, 1), buffer(60, 0)), batch_size=16)
+    a.update(it)
+    b.load_state_dict(a.state_dict())
+    for key, value in a.policy.state_dict().items():
+        assert torch.equal(value, b.policy.state_dict()[key]), key
+
+
+def test_her_and_a_missing_dataset_are_refused_in_one_line(rl):
+    from lerobot_o2o.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"her_ratio=0.8.*LeRobot's replay buffers keep no episodes"):
+        tiny_algorithm(rl, her_ratio=0.8)
+    with pytest.raises(ConfigError, match="offline_steps=5 needs the demos"):
+        tiny_algorithm(rl).configure_data_iterator(Mixer(buffer(0, 1), None), batch_size=8)
+
+
+def test_a_state_datasets_transitions_come_from_its_table_equal_to_lerobots(rl, tiny_lerobot_dataset):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.rl.buffer import ReplayBuffer
+
+    repo_id, root = tiny_lerobot_dataset
+    dataset = LeRobotDataset(repo_id, root=root, video_backend="pyav")
+    fast = ReplayBuffer._lerobotdataset_to_transitions(dataset, ["observation.state"])
+    slow = ReplayBuffer._lerobotdataset_to_transitions.upstream(dataset, ["observation.state"])
+    assert len(fast) == len(slow) == 10
+    for f, s in zip(fast, slow, strict=True):
+        assert (f["done"], f["truncated"], f["reward"]) == (
+            s["done"],
+            s["truncated"],
+            pytest.approx(s["reward"]),
+        )
+        assert torch.equal(f["action"], s["action"])
+        for part in ("state", "next_state"):
+            assert torch.equal(f[part]["observation.state"], s[part]["observation.state"])
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(path: Path, text: str, timeout: float, process: subprocess.Popen) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        log = path.read_text(errors="replace") if path.exists() else ""
+        if text in log:
+            return log
+        if process.poll() is not None:
+            break
+        time.sleep(0.5)
+    raise AssertionError(f"{text!r} not in {path} after {timeout} s:\n{log[-3000:]}")
+
+
+@pytest.mark.slow
+def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, tmp_path):
+    pytest.importorskip("grpc")
+    out = tmp_path / "run"
+    args = [
+        f"--config_path={CONFIG}",
+        f"--output_dir={out}",
+        f"--dataset.root={ROOT / 'datasets' / 'reach_expert'}",
+        f"--policy.actor_learner_config.learner_port={free_port()}",
+        "--policy.online_steps=200",
+        "--policy.online_buffer_capacity=200",
+        "--policy.offline_steps=50",
+        "--policy.transition_steps=100",
+        "--policy.hidden_dims=[32,32]",
+        "--batch_size=32",
+        "--save_freq=100",
+        "--log_freq=50",
+    ]
+    env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+    learner_cmd = [
+        sys.executable,
+        "-m",
+        "lerobot.rl.learner",
+        "--policy.discover_packages_path=lerobot_policy_o2o",
+    ]
+    logs = tmp_path / "learner.log"
+    learner = subprocess.Popen(
+        [*learner_cmd, *args], cwd=tmp_path, env=env, stdout=logs.open("w"), stderr=subprocess.STDOUT
+    )
+    try:
+        wait_for(logs, "gRPC server started", 120, learner)
+        actor = subprocess.run(
+            [sys.executable, "-m", "lerobot_o2o.lerobot_rl.actor", *args],
+            cwd=tmp_path,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        actor_log = (Path(f"{out}_actor") / "logs" / "actor_o2o_td3_reach.log").read_text()
+        assert actor.returncode == 0, actor.stderr[-3000:]
+        # its first env step came after the learner's end-of-offline weights (the hand-over)
+        loaded = [int(n) for n in re.findall(r"weights of update (\d+) loaded", actor_log)]
+        assert loaded and loaded[0] >= 50, actor_log[-2000:]
+        assert "[ACTOR] step 200:" in actor_log  # 200 env steps, 4 episodes
+        log = wait_for(logs, "Checkpoint policy after step", 120, learner)
+        assert "Unhandled exception" not in log  # (LeRobot's learner logs a failed loop so, and stops)
+    finally:
+        learner.send_signal(signal.SIGINT)
+        learner.wait(timeout=60)
+    last = out / "checkpoints" / "last"
+    assert (last / "pretrained_model" / "model.safetensors").is_file()
+    assert (last / "algorithm" / "model.safetensors").is_file()
+    # the transitions the actor streamed are the learner's online buffer, saved with the checkpoint
+    info = json.loads((out / "dataset" / "meta" / "info.json").read_text())
+    assert 0 < info["total_frames"] <= 200
+    step = json.loads((last / "training_state" / "training_step.json").read_text())["step"]
+    resumed = subprocess.Popen(
+        [*learner_cmd, *args, "--resume=true"],
+        cwd=tmp_path,
+        env=env,
+        stdout=(tmp_path / "resumed.log").open("w"),
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        wait_for(tmp_path / "resumed.log", f"Resuming from step {step}", 180, resumed)
+        wait_for(
+            tmp_path / "resumed.log", f"Number of optimization step: {step // 50 * 50 + 50}", 120, resumed
+        )
+    finally:
+        resumed.send_signal(signal.SIGINT)
+        resumed.wait(timeout=60)
