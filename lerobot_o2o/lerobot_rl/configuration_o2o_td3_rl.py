@@ -37,9 +37,6 @@ class O2OTD3RLConfig(O2OTD3Config):
     online_buffer_capacity: int = 100_000
     # The dataset's transitions (the demos) held for the offline phase and the demo share of batches.
     offline_buffer_capacity: int = 100_000
-    # LeRobot's learner waits for this many online transitions before any update: 0, the offline phase
-    # starts at once on the dataset alone.
-    online_step_before_learning: int = 0
     # Where the learner's replay buffers live.
     storage_device: str = "cpu"
     # The learner's gRPC address and how often (seconds) it pushes weights to the actor.
@@ -50,7 +47,9 @@ class O2OTD3RLConfig(O2OTD3Config):
     # lerobot-o2o-train fits them to the demos.
     dataset_stats: dict[str, dict[str, Any]] | None = None
 
-    # LeRobot's actor reads it (SAC's gripper head); O2O-TD3's actions are continuous.
+    # Read by LeRobot's learner and actor, fixed here: the learner waits for no online transition before its
+    # first update (the offline phase runs there, and the actor waits for its end); no discrete action head.
+    online_step_before_learning = 0
     num_discrete_actions = None
 
     @property

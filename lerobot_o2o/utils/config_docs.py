@@ -73,6 +73,25 @@ SECTIONS = (
         "`privileged_critic`.",
     ),
     Section(
+        3,
+        "`--policy.*` with `--policy.type=o2o_td3_rl`",
+        "lerobot_o2o.lerobot_rl.configuration_o2o_td3_rl:O2OTD3RLConfig",
+        "O2O-TD3 under LeRobot's actor–learner (`python -m lerobot.rl.learner`, "
+        "`docs/actor-learner.md`): every `o2o_td3` field, and these that LeRobot's learner and actor read.",
+    ),
+    Section(
+        4,
+        "`--policy.actor_learner_config.*`",
+        "lerobot_o2o.lerobot_rl.configuration_o2o_td3_rl:ActorLearnerConfig",
+        "The learner's address and its weight pushes.",
+    ),
+    Section(
+        4,
+        "`--policy.concurrency.*`",
+        "lerobot_o2o.lerobot_rl.configuration_o2o_td3_rl:ConcurrencyConfig",
+        "Threads or processes for the transport.",
+    ),
+    Section(
         2,
         "`lerobot-o2o-pretrain`",
         "lerobot_o2o.scripts.pretrain:PretrainConfig",
