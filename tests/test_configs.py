@@ -145,7 +145,7 @@ def test_each_shipped_recipe_resolves_to_what_its_committed_cells_ran(recipe, ce
 
 # what lerobot.rl cannot take from a recipe, or takes under its own name
 LEROBOT_RL_ONLY = {"type", "her_ratio", "device", "push_to_hub", "online_steps", "online_buffer_capacity"}
-LEROBOT_RL_ONLY |= {"offline_buffer_capacity", "actor_learner_config", "encoder_path"}
+LEROBOT_RL_ONLY |= {"offline_buffer_capacity", "actor_learner_config", "encoder_path", "max_steps_ahead"}
 
 
 @pytest.mark.parametrize("task", ["reach", "push", "pick_and_place"])

@@ -231,3 +231,11 @@ def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, t
     finally:
         resumed.send_signal(signal.SIGINT)
         resumed.wait(timeout=60)
+
+
+def test_the_actor_counts_how_far_it_is_ahead_of_the_learners_online_updates():
+    from lerobot_o2o.lerobot_rl.actor import steps_ahead
+
+    assert steps_ahead(0, 2000, 2000) == 0  # the hand-over's weights: the first step is allowed
+    assert steps_ahead(800, 2300, 2000) == 500  # 800 env steps against 300 online updates
+    assert steps_ahead(100, 2500, 2000) == -400  # the learner ahead (more than one update per env step)

@@ -8,8 +8,10 @@ LeRobot's own actor (``python -m lerobot.rl.actor``) builds gym_manipulator's en
 and its teleoperator); this one builds the ``o2o_fetch`` env the policy reads and acts as
 ``lerobot-o2o-train``'s collector does: the behaviour policy at schedule time ``t = offline_steps + env step``
 (``explore_batch``: g(t)'s exploration, IBRL's choice between the actors). It takes its first step once the
-learner's weights have ended the offline phase, streams its transitions every 10 steps, and loads the
-latest weights between episodes. The gRPC clients are LeRobot's (``lerobot.rl.actor``).
+learner's weights have ended the offline phase, streams its transitions every 10 steps, loads the latest
+weights between episodes and, with ``policy.max_steps_ahead``, waits while it is that many env steps ahead of
+the learner's online updates (updates per env step then stay ~1, as in ``lerobot-o2o-train``). The gRPC
+clients are LeRobot's (``lerobot.rl.actor``).
 """
 
 import logging
@@ -146,7 +148,12 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
     obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
     batch, episode, episode_return = observe(obs), [], 0.0
     started = time.perf_counter()
+    ahead = cfg.policy.max_steps_ahead
     while step < cfg.policy.online_steps and not shutdown_event.is_set():
+        while ahead is not None and steps_ahead(step, int(policy.num_updates), offline_steps) > ahead:
+            if shutdown_event.is_set():
+                return
+            load_latest(block=True)  # the learner catches up (its next push)
         action = policy.explore_batch(batch, offline_steps + step + 1, rng)
         obs, reward, terminated, truncated, info = env.step(action[0])
         next_batch = observe(obs)
@@ -184,6 +191,11 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
             obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
             batch, episode_return = observe(obs), 0.0
     env.close()
+
+
+def steps_ahead(env_step: int, updates: int, offline_steps: int) -> int:
+    """How many env steps the actor is ahead of the learner's online updates (as its last weights say)."""
+    return env_step - max(updates - offline_steps, 0)
 
 
 if __name__ == "__main__":

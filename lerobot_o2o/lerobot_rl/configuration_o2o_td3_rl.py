@@ -43,6 +43,9 @@ class O2OTD3RLConfig(O2OTD3Config):
     actor_learner_config: ActorLearnerConfig = field(default_factory=ActorLearnerConfig)
     # Threads or processes for the learner's and the actor's communication.
     concurrency: ConcurrencyConfig = field(default_factory=ConcurrencyConfig)
+    # This package's Fetch actor waits while it is this many env steps ahead of the learner's online updates,
+    # so updates per env step stay ~1 as in lerobot-o2o-train; None: it runs free (LeRobot's actor does).
+    max_steps_ahead: int | None = None
     # Per-feature statistics; None: the learner fits the state statistics to the dataset's frames, as
     # lerobot-o2o-train fits them to the demos.
     dataset_stats: dict[str, dict[str, Any]] | None = None
