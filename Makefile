@@ -13,7 +13,7 @@ quickstart: setup  ## set up, then run the main job on the shipped default
 # Two pytest workers (pytest-xdist): each test process is mostly one busy core; each worker has its own
 # temporary Hub and caches (tests/conftest.py).
 test:  ## the whole test suite (pytest exits non-zero when no test ran)
-	$(PY) -m pytest -n 2
+	$(PY) -m pytest -n 2 --durations=15
 
 test-fast:  ## the inner loop: every test not marked slow, stopping at the first failure
 	$(PY) -m pytest -n 2 -m "not slow" -x -q

@@ -74,3 +74,47 @@ def test_only_this_packages_policies_get_the_frames(lerobot_dataset):
 
     assert isinstance(for_policy(lerobot_dataset, O2OTD3Config()), PolicyFrames)
     assert for_policy(lerobot_dataset, ACTConfig()) is lerobot_dataset
+
+
+def test_a_frozen_pixel_policy_gets_each_frames_crop_features_made_once_and_trains_on_them(
+    tmp_path, lerobot_dataset
+):
+    from lerobot_o2o.encoders.checkpoint import save_encoder
+    from lerobot_o2o.encoders.config import CurlConfig
+    from lerobot_o2o.encoders.features import FrozenEncoder
+    from lerobot_o2o.encoders.model import PixelEncoder
+    from lerobot_o2o.policies.lerobot_train_data import FEATURES, NUM_CROPS
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    # max_shift 0: every "random" crop is the centre one, so a served feature is the frame's centre-crop feature
+    curl = CurlConfig(cameras=["global", "goal"], num_filters=4, feature_dim=16, updates=0, max_shift=0)
+    save_encoder(PixelEncoder(curl), curl, tmp_path / "enc")
+    config = O2OTD3Config(encoder_path=str(tmp_path / "enc"), hidden_dims=[32, 32])
+    frames = for_policy(lerobot_dataset, config)
+    encoder = FrozenEncoder.from_pretrained(tmp_path / "enc")
+    assert frames.features.shape == (500, NUM_CROPS, 16)
+    item, theirs = frames[48], lerobot_dataset[48]
+    assert not any(k.startswith("observation.images.") for k in item)  # features served, not frames
+    expected = encoder({k: theirs[k] for k in (CAMERAS[0], CAMERAS[2])})  # centre crops of o_t, o_t+1
+    assert torch.allclose(item[FEATURES], expected, atol=1e-5)
+    assert item[f"{FEATURES}_is_pad"].tolist() == [False, False] and frames[49][f"{FEATURES}_is_pad"][1]
+    # the policy's lerobot-train step reads them in place of encoding the frames: the same features
+    config.input_features, config.output_features = None, None
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    features = dataset_to_policy_features(frames.meta.features)
+    config.output_features = {k: f for k, f in features.items() if k == "action"}
+    config.input_features = {k: f for k, f in features.items() if k != "action"}
+    policy = O2OTD3Policy(config, frames.meta.stats)
+    batch = torch.utils.data.default_collate([frames[i] for i in (3, 48, 49)])
+    b = policy.lerobot_train_batch(batch)
+    images = {k: torch.stack([lerobot_dataset[i][k] for i in (3, 48, 49)]) for k in (CAMERAS[0], CAMERAS[2])}
+    direct = policy.observation_features(
+        {**images, "observation.state": batch["observation.state"]}
+    )  # (3, 2, D) through the policy's own encoder, centre crops
+    assert torch.allclose(b.obs, direct[:, 0], atol=1e-5) and torch.allclose(
+        b.next_obs, direct[:, 1], atol=1e-5
+    )
+    assert b.valid.tolist() == [True, True, False]
+    loss, _ = policy.forward(batch)
+    assert torch.isfinite(loss)

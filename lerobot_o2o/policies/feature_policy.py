@@ -254,9 +254,15 @@ class FeaturePolicy(PreTrainedPolicy):
 
     def lerobot_train_batch(self, batch: dict[str, Tensor]) -> Batch:
         """``lerobot-train``'s batch of (o_t, o_t+1) pairs (``observation_delta_indices``) as transitions."""
+        from lerobot_o2o.policies.lerobot_train_data import FEATURES
+
         crop = self.encoder is not None
         keys = [*self.config.camera_keys, *self.config.state_keys]
-        if self.encoder_target is None:
+        if FEATURES in batch:  # a frozen encoder's crops, encoded once at load (PolicyFrames)
+            parts = [batch[FEATURES], *([self.states(batch)] if self.config.state_keys else [])]
+            features = torch.cat(parts, dim=-1)  # (B, 2, D)
+            obs, next_obs = features[:, 0], features[:, 1]
+        elif self.encoder_target is None:
             features = self.observation_features(batch, random_crop=crop)  # (B, 2, D)
             obs, next_obs = features[:, 0], features[:, 1]
         else:  # fine-tuning: the next observation through the target encoder
@@ -264,6 +270,7 @@ class FeaturePolicy(PreTrainedPolicy):
             with torch.no_grad():
                 next_obs = self.observation_features({k: batch[k][:, 1] for k in keys}, crop, target=True)
         pad_key = f"{(self.config.state_keys or self.config.camera_keys)[0]}_is_pad"
+        pad_key = pad_key if pad_key in batch else f"{FEATURES}_is_pad"
         return Batch(
             obs=obs,
             action=batch["action"],

@@ -36,6 +36,11 @@ FRAME_COLUMNS = (
     "task_index",
 )
 DECODE_CHUNK = 1000  # rows decoded at a time (float frames are 4x their uint8 copy)
+# A frozen encoder's features of NUM_CROPS random crops per frame, made once at load (lerobot-o2o-train's
+# num_crops): an item serves a random crop's features in place of the frames, which the update would
+# otherwise encode at every step (256 x 2 samples x the cameras).
+FEATURES = "observation.o2o_crop_features"
+NUM_CROPS = 4
 
 
 def read_keys(policy: Any, features: dict[str, Any]) -> list[str]:
@@ -64,9 +69,11 @@ def read_keys(policy: Any, features: dict[str, Any]) -> list[str]:
 
 class PolicyFrames(Dataset):
     """A LeRobotDataset's samples of ``keys`` (each as the (o_t, o_t+1) pair with its ``_is_pad``) and the
-    frame columns, decoded once into memory (frames as uint8, returned as LeRobot's float32 in [0, 1])."""
+    frame columns, decoded once into memory (frames as uint8, returned as LeRobot's float32 in [0, 1]).
+    ``encoder``: a frozen :class:`~lerobot_o2o.encoders.features.FrozenEncoder`, whose cameras are served as
+    :data:`FEATURES` (a random one of each frame's NUM_CROPS crops, encoded here once) instead of frames."""
 
-    def __init__(self, dataset: Any, keys: list[str]):
+    def __init__(self, dataset: Any, keys: list[str], encoder: Any = None, seed: int = 0):
         self.keys = list(keys)
         meta = copy.copy(dataset.meta)
         features = {
@@ -91,6 +98,12 @@ class PolicyFrames(Dataset):
             if k not in self.images
         }
         self.tasks = [meta.tasks.iloc[int(i)].name for i in self.columns["task_index"]]
+        self.features = None
+        if encoder is not None:
+            cameras = [f"observation.images.{c}" for c in encoder.cameras]
+            frames = {k: self.columns.pop(k) for k in cameras}
+            self.keys = [k for k in self.keys if k not in cameras]
+            self.features = crop_features(encoder, frames, torch.Generator().manual_seed(seed))
 
     def _successors(self, dataset) -> tuple[torch.Tensor, torch.Tensor]:
         # LeRobot's query: the frame one step on, clamped to its episode (and padded there)
@@ -114,8 +127,25 @@ class PolicyFrames(Dataset):
             else:
                 item[key] = self.pairs[key][idx]
             item[f"{key}_is_pad"] = self.is_pad[idx]
+        if self.features is not None:  # o_t's and o_t+1's crops drawn independently, as fresh crops would be
+            crop = torch.randint(NUM_CROPS, (2,))
+            item[FEATURES] = torch.stack(
+                [self.features[idx, crop[0]], self.features[self.next_row[idx], crop[1]]]
+            )
+            item[f"{FEATURES}_is_pad"] = self.is_pad[idx]
         item["task"] = self.tasks[idx]
         return item
+
+
+def crop_features(encoder: Any, frames: dict[str, torch.Tensor], generator: torch.Generator) -> torch.Tensor:
+    """``(N, NUM_CROPS, feature_dim)``: each frame's NUM_CROPS independent random crops through ``encoder``."""
+    n = len(next(iter(frames.values())))
+    chunks = []
+    for start in range(0, n, DECODE_CHUNK // NUM_CROPS):
+        rows = {k: v[start : start + DECODE_CHUNK // NUM_CROPS] for k, v in frames.items()}
+        crops = {k: v.unsqueeze(1).expand(-1, NUM_CROPS, *v.shape[1:]) for k, v in rows.items()}
+        chunks.append(encoder(crops, random_crop=True, generator=generator))
+    return torch.cat(chunks)
 
 
 def _decode(dataset: Any, columns: list[str], images: set[str]) -> dict[str, torch.Tensor]:
@@ -141,7 +171,13 @@ def for_policy(dataset: Any, policy: Any) -> Any:
 
     if not isinstance(policy, FeaturePolicyConfig) or not isinstance(dataset, LeRobotDataset):
         return dataset
-    return PolicyFrames(dataset, read_keys(policy, dataset.meta.features))
+    encoder = None
+    if policy.uses_pixels and not policy.finetune_encoder and policy.encoder_config is None:
+        # a fresh policy's frozen encoder is the pretrained one (FeaturePolicy._make_encoder)
+        from lerobot_o2o.encoders.features import FrozenEncoder
+
+        encoder = FrozenEncoder.from_pretrained(policy.encoder_path)
+    return PolicyFrames(dataset, read_keys(policy, dataset.meta.features), encoder)
 
 
 def install() -> None:
