@@ -144,22 +144,18 @@ def test_each_shipped_recipe_resolves_to_what_its_committed_cells_ran(recipe, ce
 
 
 # what lerobot.rl cannot take from a recipe, or takes under its own name
-LEROBOT_RL_ONLY = {"type", "her_ratio", "device", "push_to_hub", "online_steps", "online_buffer_capacity"}
+LEROBOT_RL_ONLY = {"type", "device", "push_to_hub", "online_steps", "online_buffer_capacity"}
 LEROBOT_RL_ONLY |= {"offline_buffer_capacity", "actor_learner_config", "encoder_path", "max_steps_ahead"}
 
 
 @pytest.mark.parametrize("task", ["reach", "push", "pick_and_place"])
-def test_each_lerobot_rl_config_is_its_state_recipe_without_her(task):
+def test_each_lerobot_rl_config_is_its_state_recipe(task):
     recipe = json.loads((CONFIGS / "recipes" / f"{task}_state.json").read_text())
     rl = json.loads((CONFIGS / "lerobot_rl" / f"{task}.json").read_text())
     same = {k: v for k, v in recipe["policy"].items() if k not in LEROBOT_RL_ONLY}
     assert {k: rl["policy"][k] for k in same} == same
     assert set(rl["policy"]) - set(recipe["policy"]) <= LEROBOT_RL_ONLY
-    assert (rl["policy"]["type"], rl["policy"]["her_ratio"], rl["algorithm"]["type"]) == (
-        "o2o_td3_rl",
-        0.0,
-        "o2o_td3",
-    )
+    assert (rl["policy"]["type"], rl["algorithm"]) == ("o2o_td3_rl", {"type": "o2o_td3", "task": task})
     assert rl["policy"]["online_steps"] == recipe["online_steps"] and rl["batch_size"] == recipe["batch_size"]
     assert rl["online_ratio"] == pytest.approx(1 - recipe["demo_ratio"])
     assert rl["dataset"]["repo_id"] == recipe["dataset"]["repo_id"] and rl["env"]["task"] == task

@@ -112,13 +112,73 @@ def test_a_resumed_run_gets_the_policy_back_from_the_algorithm_state(rl):
         assert torch.equal(value, b.policy.state_dict()[key]), key
 
 
-def test_her_and_a_missing_dataset_are_refused_in_one_line(rl):
+def test_her_without_its_task_and_a_missing_dataset_are_refused_in_one_line(rl):
     from lerobot_o2o.errors import ConfigError
 
-    with pytest.raises(ConfigError, match=r"her_ratio=0.8.*LeRobot's replay buffers keep no episodes"):
+    with pytest.raises(
+        ConfigError, match=r"her_ratio=0.8 relabels goals with the task's reward: set --algorithm"
+    ):
         tiny_algorithm(rl, her_ratio=0.8)
     with pytest.raises(ConfigError, match="offline_steps=5 needs the demos"):
         tiny_algorithm(rl).configure_data_iterator(Mixer(buffer(0, 1), None), batch_size=8)
+
+
+def episodes_buffer(optimize_memory: bool, episodes: int = 3, length: int = 5, running: int = 2):
+    """Reach-like transitions: gripper = (episode, step, 0), goal (9, 9, 9); whole episodes end with the flag
+    (done for a dataset, truncated online), then a running episode of ``running`` steps."""
+    from lerobot.rl.buffer import ReplayBuffer
+
+    keys = ["observation.state", "observation.environment_state"]
+    buf = ReplayBuffer(capacity=100, device="cpu", state_keys=keys, optimize_memory=optimize_memory)
+
+    def obs(e, t):
+        grip = torch.zeros(1, 10)
+        grip[0, :2] = torch.tensor([e, t])
+        return {
+            "observation.state": grip,
+            "observation.environment_state": torch.tensor([[0, 0, 0, 9, 9, 9.0]]),
+        }
+
+    for e in range(episodes + 1):
+        for t in range(length if e < episodes else running):
+            last = t == length - 1
+            buf.add(
+                obs(e, t),
+                torch.zeros(1, 4),
+                -1.0,
+                obs(e, t + 1),
+                last and not optimize_memory,
+                last and optimize_memory,
+            )
+    return buf
+
+
+@pytest.mark.parametrize("optimize_memory", [True, False], ids=["online", "dataset"])
+def test_her_relabels_with_a_goal_achieved_later_in_the_same_episode(optimize_memory):
+    from lerobot_o2o.lerobot_rl.hindsight import LeRobotHindsight, sample
+
+    buf = episodes_buffer(optimize_memory)
+    her = LeRobotHindsight(
+        1.0, "observation.state", lambda a, g: -(np.linalg.norm(a - g, axis=-1) > 0.05).astype(np.float32)
+    )
+    g, count = torch.Generator().manual_seed(0), 0
+    for _ in range(25):  # (LeRobot's sampling draws at most the buffer's size per batch)
+        batch, idx = sample(buf, 64, g)
+        state = {k: v.clone() for k, v in batch["state"].items()}
+        her.relabel(buf, batch, idx, g)
+        goal = batch["state"]["observation.environment_state"][:, 3:6]
+        assert torch.equal(goal, batch["next_state"]["observation.environment_state"][:, 3:6])
+        relabelled = (goal != 9).any(1)
+        episode, step = state["observation.state"][:, 0], state["observation.state"][:, 1]
+        # every goal is the gripper of a later observation of the sample's own episode (its next one included)
+        assert torch.equal(goal[relabelled, 0], episode[relabelled])
+        last_seen = 4 if optimize_memory else 5  # (a dataset's last frame keeps its next observation)
+        assert (goal[relabelled, 1] > step[relabelled]).all() and (goal[relabelled, 1] <= last_seen).all()
+        # online, an episode's last step has no next observation stored: it is the only one left as it was
+        assert (relabelled | (step == 4)).all() if optimize_memory else relabelled.all()
+        assert (batch["reward"][relabelled] == -(goal[relabelled, 1] != step[relabelled] + 1).float()).all()
+        count += int(relabelled.sum())
+    assert count > 300
 
 
 def test_a_state_datasets_transitions_come_from_its_table_equal_to_lerobots(rl, tiny_lerobot_dataset):

@@ -20,8 +20,11 @@ and the batches:
 - Before the first update the policy's state statistics are fitted to the dataset's frames, as
   ``lerobot-o2o-train`` fits them to the demos (LeRobot's learner builds the policy from the env's features).
 
-Not here (yet): HER's relabelling (``her_ratio`` must be 0: LeRobot's buffers keep no episodes),
-n-step returns, demo resets; the learner evaluates nothing (the actor's episode rewards are its log).
+- HER (``her_ratio``; ``--algorithm.task`` names the reward) relabels online and demo samples alike, on
+  episodes recovered from the buffers' done / truncated flags (``hindsight.py``).
+
+Not here (yet): n-step returns, demo resets; the learner evaluates nothing (the actor's episode rewards are
+its log).
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ from lerobot.rl.buffer import ReplayBuffer, concatenate_batch_transitions
 from tqdm import tqdm
 
 from lerobot_o2o.errors import ConfigError
+from lerobot_o2o.lerobot_rl import hindsight
+from lerobot_o2o.lerobot_rl.hindsight import LeRobotHindsight
 from lerobot_o2o.policies.batch import Batch
 
 ALGORITHM = "o2o_td3"
@@ -53,6 +58,8 @@ class O2OTD3AlgorithmConfig(RLAlgorithmConfig):
     the learner sets ``policy_config`` from ``--policy``."""
 
     policy_config: PreTrainedConfig | None = None
+    # The Fetch task whose reward HER recomputes for relabelled goals (needed when policy.her_ratio > 0).
+    task: str | None = None
 
     @classmethod
     def from_policy_config(cls, policy_cfg: PreTrainedConfig) -> O2OTD3AlgorithmConfig:
@@ -71,11 +78,14 @@ class O2OTD3Algorithm(RLAlgorithm):
                 f"--algorithm.type={ALGORITHM} trains an O2O-TD3 policy, got {type(policy).__name__}: "
                 "set --policy.type=o2o_td3_rl"
             )
+        self.hindsight = None
         if policy.config.her_ratio:
-            raise ConfigError(
-                f"her_ratio={policy.config.her_ratio}: LeRobot's replay buffers keep no episodes to relabel; "
-                "set --policy.her_ratio=0 under lerobot.rl (lerobot-o2o-train applies HER)"
-            )
+            if config.task is None:
+                raise ConfigError(
+                    f"her_ratio={policy.config.her_ratio} relabels goals with the task's reward: set "
+                    "--algorithm.task=reach|push|pick_and_place (or --policy.her_ratio=0)"
+                )
+            self.hindsight = LeRobotHindsight.for_policy(policy.config, config.task)
         if policy.config.n_step > 1:
             raise ConfigError(f"n_step={policy.config.n_step}: use 1 under lerobot.rl")
         self.policy, self.config = policy, config
@@ -124,17 +134,27 @@ class O2OTD3Algorithm(RLAlgorithm):
         while True:
             self.env_steps = 0 if online is None else max(self.env_steps, len(online))
             if offline is not None and not self.env_steps:
-                parts = [(offline.sample(batch_size), True)]
+                parts = [(self.draw(offline, batch_size), True)]
             elif offline is None:
-                parts = [(online.sample(batch_size), False)]
+                parts = [(self.draw(online, batch_size), False)]
             else:
                 n_online = max(1, int(batch_size * online_ratio))
-                parts = [(online.sample(n_online), False), (offline.sample(batch_size - n_online), True)]
+                parts = [
+                    (self.draw(online, n_online), False),
+                    (self.draw(offline, batch_size - n_online), True),
+                ]
             # (sizes first: the concatenation extends the first batch in place; a young buffer gives fewer)
             is_demo = [torch.full((len(p["action"]),), demo, dtype=torch.bool) for p, demo in parts]
             batch = parts[0][0] if len(parts) == 1 else concatenate_batch_transitions(*(p for p, _ in parts))
             batch["is_demo"] = torch.cat(is_demo)
             yield batch
+
+    def draw(self, buffer: ReplayBuffer, n: int) -> dict:
+        """``n`` transitions of ``buffer`` (fewer while it holds fewer), ``her_ratio`` of them relabelled."""
+        if self.hindsight is None:
+            return buffer.sample(n)
+        batch, idx = hindsight.sample(buffer, n)
+        return self.hindsight.relabel(buffer, batch, idx)
 
     def update(self, batch_iterator: Iterator[dict]) -> TrainingStats:
         """One update: a batch, ``rl_loss`` at ``t``, the optimizer step, the targets (``policy.update``)."""
