@@ -33,7 +33,7 @@ def rl():
     return algorithm
 
 
-def tiny_algorithm(rl, **policy):
+def tiny_algorithm(rl, task: str | None = "reach", **policy):
     from lerobot.policies import make_policy
 
     import lerobot_policy_o2o  # noqa: F401
@@ -46,7 +46,7 @@ def tiny_algorithm(rl, **policy):
         **(fields | {"hidden_dims": [32, 32], "offline_steps": 5, "transition_steps": 10} | policy)
     )
     p = make_policy(cfg, env_cfg=O2OFetchEnvConfig(task="reach", obs_type="state"))
-    algo = rl.O2OTD3Algorithm(p, rl.O2OTD3AlgorithmConfig(policy_config=cfg))
+    algo = rl.O2OTD3Algorithm(p, rl.O2OTD3AlgorithmConfig(policy_config=cfg, task=task))
     algo.make_optimizers_and_scheduler()
     return algo
 
@@ -118,7 +118,7 @@ def test_her_without_its_task_and_a_missing_dataset_are_refused_in_one_line(rl):
     with pytest.raises(
         ConfigError, match=r"her_ratio=0.8 relabels goals with the task's reward: set --algorithm"
     ):
-        tiny_algorithm(rl, her_ratio=0.8)
+        tiny_algorithm(rl, task=None)  # (the Reach config's her_ratio 0.8)
     with pytest.raises(ConfigError, match="offline_steps=5 needs the demos"):
         tiny_algorithm(rl).configure_data_iterator(Mixer(buffer(0, 1), None), batch_size=8)
 
