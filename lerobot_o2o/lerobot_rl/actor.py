@@ -98,13 +98,15 @@ def run(cfg) -> None:
 
 def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions: Queue) -> None:
     """The collection loop: wait for the end-of-offline weights, then ``online_steps`` env steps."""
+    from lerobot.envs.utils import preprocess_observation
     from lerobot.policies import make_policy, make_pre_post_processors
     from lerobot.rl.actor import push_transitions_to_transport_queue
     from lerobot.rl.algorithms.factory import make_algorithm
-    from lerobot.transport.utils import python_object_to_bytes
+    from lerobot.rl.queue import get_last_item_from_queue
+    from lerobot.transport.utils import bytes_to_state_dict, python_object_to_bytes
     from lerobot.utils.random_utils import set_seed
 
-    from lerobot_o2o.rl.evaluate import make_policy_env
+    from lerobot_o2o.rl.evaluate import make_policy_env, stack_observations
 
     set_seed(cfg.seed)
     policy = make_policy(cfg=cfg.policy, env_cfg=cfg.env).eval()
@@ -118,18 +120,11 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
     rng = np.random.default_rng(cfg.seed)
 
     def observe(obs) -> dict[str, torch.Tensor]:
-        from lerobot.envs.utils import preprocess_observation
-
-        from lerobot_o2o.rl.evaluate import stack_observations
-
         batch = preprocessor(preprocess_observation(stack_observations([obs])))
         return {k: batch[k] for k in keys}
 
     def load_latest(block: bool) -> int | None:
         """The newest weights the learner pushed, if any: loaded; returns the learner's env-step count."""
-        from lerobot.rl.queue import get_last_item_from_queue
-        from lerobot.transport.utils import bytes_to_state_dict
-
         item = get_last_item_from_queue(parameters, block=block, timeout=1.0)
         if item is None:
             return None

@@ -115,10 +115,11 @@ class O2OTD3Algorithm(RLAlgorithm):
         alone and before any env step (the actor waits for its weights), so the learner's loop and its
         checkpoints hold the online phase only; then the online batches."""
         offline, n = data_mixer.offline_buffer, self.policy.config.offline_steps
-        if n and offline is None:
+        if offline is None:  # (with none, the learner's first update would sample an empty online buffer)
             raise ConfigError(
-                f"offline_steps={n} needs the demos: set --dataset.repo_id (and --dataset.root), or "
-                "--policy.offline_steps=0 for TD3 from scratch"
+                f"offline_steps={n} needs the demos: set --dataset.repo_id (and --dataset.root); under "
+                "lerobot.rl the learner updates before the actor's first transition, so it reads them at any "
+                "offline_steps"
             )
         if self._optimization_step < n:  # (a resumed run is past it)
             if self._optimization_step == 0 and self.policy.config.dataset_stats is None:
@@ -133,10 +134,8 @@ class O2OTD3Algorithm(RLAlgorithm):
         dataset (the dataset's alone while the online buffer is empty or absent)."""
         while True:
             self.env_steps = 0 if online is None else max(self.env_steps, len(online))
-            if offline is not None and not self.env_steps:
+            if not self.env_steps:
                 parts = [(self.draw(offline, batch_size), True)]
-            elif offline is None:
-                parts = [(self.draw(online, batch_size), False)]
             else:
                 n_online = max(1, int(batch_size * online_ratio))
                 parts = [
@@ -231,7 +230,7 @@ class O2OTD3Algorithm(RLAlgorithm):
     def fit_state_statistics(self, offline: ReplayBuffer) -> None:
         keys = self.policy.config.state_keys
         if keys:
-            raw = torch.cat([offline.states[k][: len(offline)].float().flatten(1) for k in keys], dim=-1)
+            raw = self.policy.raw_states({k: offline.states[k][: len(offline)] for k in keys})
             self.policy.state_input.fit(raw.to(self.policy.state_input.mean.device))
 
 

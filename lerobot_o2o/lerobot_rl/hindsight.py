@@ -88,6 +88,6 @@ def next_states(buffer, idx: torch.Tensor) -> dict[str, torch.Tensor]:
 def episode_last(buffer, idx: torch.Tensor) -> torch.Tensor:
     """The index of the last transition of each ``idx``'s episode (the newest for the running one)."""
     size = len(buffer)
-    ends = torch.nonzero(buffer.dones[:size] | buffer.truncateds[:size]).squeeze(1)
-    at = torch.searchsorted(ends, idx)
-    return torch.where(at < len(ends), ends[at.clamp(max=len(ends) - 1)] if len(ends) else idx, size - 1)
+    flagged = torch.nonzero(buffer.dones[:size] | buffer.truncateds[:size]).squeeze(1)
+    ends = torch.cat([flagged, torch.tensor([size - 1])])  # (the newest ends the running episode)
+    return ends[torch.searchsorted(ends, idx)]
