@@ -16,6 +16,7 @@ TEXTS = sorted(
         "benchmarks/results/**/*.md",
         "experiments/*.md",
         "models/*/README.md",
+        "encoders/*/README.md",
         "configs/**/*.json",
     )
     for p in ROOT.glob(pattern)

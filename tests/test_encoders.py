@@ -434,7 +434,16 @@ def test_cli_pretrains_and_writes_the_output_folder(dataset_root, tmp_path, caps
     pretrain_cli.main(args + TINY_ARGS)
     assert "4 updates" in capsys.readouterr().out
     names = {p.name for p in out.iterdir()}
-    assert names == {"model.safetensors", "config.json", "README.md", "metrics.json", "train_config.json"}
+    assert names == {
+        "model.safetensors",
+        "config.json",
+        "README.md",
+        "metrics.json",
+        "train_config.json",
+        "provenance.json",
+    }
+    origin = json.loads((out / "provenance.json").read_text())
+    assert origin["package_version"] and origin["libraries"]["torch"]  # (git_commit: None outside a checkout)
     assert not list(tmp_path.glob(".*partial"))  # the temporary folder was renamed into place
     train_config = json.loads((out / "train_config.json").read_text())
     assert train_config["curl"]["updates"] == 4 and train_config["dataset"]["root"] == str(dataset_root)

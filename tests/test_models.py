@@ -93,3 +93,25 @@ def test_lerobot_eval_flags_give_each_policy_the_inputs_it_was_trained_on():
     )
     card = (root / "models" / "reach_pixels" / "README.md").read_text()
     assert "'--env.cameras=[global,wrist,goal]' --env.image_size=64" in card  # quoted for the shell
+
+
+def test_the_shipped_encoder_is_the_pixel_recipes_label_free_encoder_and_the_quick_start_reads_it():
+    from lerobot_o2o.encoders import FrozenEncoder
+    from lerobot_o2o.scripts.quickstart import ROOT, QuickstartConfig
+
+    cfg = QuickstartConfig()
+    folder = ROOT / cfg.pixel_encoder
+    encoder = FrozenEncoder.from_pretrained(folder)
+    recipe = json.loads((ROOT / cfg.pixel_config).read_text())
+    made = json.loads((folder / "train_config.json").read_text())
+    # what the recipe's own encoder is pretrained by, and the views its demos are recorded with
+    pretrain = json.loads((ROOT / "configs/data/pretrain/reach_64_hindsight.json").read_text())
+    assert made["curl"] | pretrain["curl"] == made["curl"]
+    assert Path(made["output_dir"]).name == Path(recipe["policy"]["encoder_path"]).name
+    demos = json.loads((ROOT / "configs/data/record/reach_expert_64.json").read_text())
+    assert (encoder.cameras, encoder.config.image_size) == (demos["cameras"], demos["image_size"])
+    assert Path(demos["dataset"]["root"]) == Path(recipe["dataset"]["root"])
+    # no simulator label: the head that regresses the simulator's state was off
+    assert encoder.config.environment_state_weight == 0
+    assert json.loads((folder / "provenance.json").read_text())["git_commit"]
+    assert (ROOT / cfg.state_config).is_file()

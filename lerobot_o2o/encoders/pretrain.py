@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 
 TRAIN_CONFIG_NAME = "train_config.json"
 METRICS_NAME = "metrics.json"
+PROVENANCE_NAME = "provenance.json"
 CARD_NAME = "README.md"
 
 
@@ -298,8 +299,11 @@ def write_output(
     """Write the encoder folder atomically: built in a hidden sibling, renamed into place when complete.
 
     Contents: ``model.safetensors`` + ``config.json`` (the encoder), ``README.md`` (card), ``metrics.json``
-    (the loss / accuracy log), ``train_config.json`` (the full resolved run config, when given).
+    (the loss / accuracy log), ``train_config.json`` (the full resolved run config, when given),
+    ``provenance.json`` (the package version, git commit and library versions that made it).
     """
+    from lerobot_o2o.utils.provenance import provenance
+
     output_dir = Path(output_dir)
     check_output_dir(output_dir, overwrite)
     partial = partial_path(output_dir)
@@ -321,6 +325,7 @@ def write_output(
         (partial / METRICS_NAME).write_text(json.dumps(metrics, indent=2) + "\n")
         if train_config is not None:
             (partial / TRAIN_CONFIG_NAME).write_text(json.dumps(train_config, indent=2) + "\n")
+        (partial / PROVENANCE_NAME).write_text(json.dumps(provenance(), indent=2) + "\n")
         (partial / CARD_NAME).write_text(model_card(result, data or {}))
         replace_dir(partial, output_dir)
     except BaseException:

@@ -132,6 +132,24 @@ def select_alpha(
     return best, scores
 
 
+def scored(y_test: np.ndarray, y_pred: np.ndarray, split: dict[str, np.ndarray] | None) -> dict:
+    """Held-out R², RMSE per coordinate and of the error vector, the targets' spread, and the same on each
+    subset of ``split`` (subset name -> boolean mask over the test frames)."""
+    error = y_pred - y_test
+    result = {
+        "r2": r2_score(y_test, y_pred),
+        "rmse": np.sqrt((error**2).mean(0)).tolist(),
+        "rmse_euclidean": rmse_of(error)["rmse_euclidean"],
+        "spread": y_test.std(0).tolist(),
+    }
+    if split:
+        result["split"] = {
+            subset: {**rmse_of(error[mask]), "spread": y_test[mask].std(0).tolist() if mask.any() else None}
+            for subset, mask in split.items()
+        }
+    return result
+
+
 def linear_probe(
     train_features: np.ndarray,
     train_targets: dict[str, np.ndarray],
@@ -150,22 +168,74 @@ def linear_probe(
         alpha, _ = select_alpha(train_features, y_train, train_episodes)
         probe = RidgeProbe.fit(train_features, y_train, alpha)
         y_test = np.asarray(test_targets[name], np.float64).reshape(len(test_features), -1)
-        y_pred = probe.predict(test_features).reshape(y_test.shape)
-        error = y_pred - y_test
-        results[name] = {
-            "r2": r2_score(y_test, y_pred),
-            "train_r2": r2_score(y_train, probe.predict(train_features)),
-            "alpha": alpha,
-            "rmse": np.sqrt((error**2).mean(0)).tolist(),
-            "rmse_euclidean": rmse_of(error)["rmse_euclidean"],
-            "spread": y_test.std(0).tolist(),
-        }
-        if splits and name in splits:
-            results[name]["split"] = {
-                subset: {
-                    **rmse_of(error[mask]),
-                    "spread": y_test[mask].std(0).tolist() if mask.any() else None,
-                }
-                for subset, mask in splits[name].items()
-            }
+        results[name] = scored(
+            y_test, probe.predict(test_features).reshape(y_test.shape), (splits or {}).get(name)
+        )
+        results[name] |= {"train_r2": r2_score(y_train, probe.predict(train_features)), "alpha": alpha}
+    return results
+
+
+def mlp_probe(
+    train_features: np.ndarray,
+    train_targets: dict[str, np.ndarray],
+    train_episodes: np.ndarray,
+    test_features: np.ndarray,
+    test_targets: dict[str, np.ndarray],
+    splits: dict[str, dict[str, np.ndarray]] | None = None,
+    hidden: int = 256,
+    epochs: int = 150,
+    seed: int = 0,
+) -> dict[str, dict[str, float | None]]:
+    """:func:`linear_probe`'s results from a 2-hidden-layer MLP per target (ReLU, Adam), the readout a policy's
+    MLP applies to the features: does a non-linear readout find a position a linear one does not? Trained on
+    standardised features and targets on 80% of the fitting episodes; the epoch with the best validation loss
+    on the other 20% is kept (``"epochs"`` in place of ``"alpha"``; no refit)."""
+    import torch
+
+    torch.manual_seed(seed)
+    x = np.asarray(train_features, np.float64)
+    x_mean, x_scale = x.mean(0), x.std(0) + 1e-8
+
+    def tensor(a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor((np.asarray(a, np.float64) - x_mean) / x_scale, dtype=torch.float32)
+
+    unique = np.unique(train_episodes)
+    rng = np.random.default_rng(seed)
+    val = np.isin(train_episodes, rng.choice(unique, max(1, round(0.2 * len(unique))), replace=False))
+    xt, xv, x_test = tensor(x[~val]), tensor(x[val]), tensor(test_features)
+    results = {}
+    for name, y_all in train_targets.items():
+        y_all = np.asarray(y_all, np.float64).reshape(len(x), -1)
+        y_mean, y_scale = y_all.mean(0), y_all.std(0) + 1e-8
+        yt = torch.as_tensor((y_all[~val] - y_mean) / y_scale, dtype=torch.float32)
+        yv = torch.as_tensor((y_all[val] - y_mean) / y_scale, dtype=torch.float32)
+        net = torch.nn.Sequential(
+            torch.nn.Linear(x.shape[1], hidden),
+            torch.nn.ReLU(),
+            torch.nn.Linear(hidden, hidden),
+            torch.nn.ReLU(),
+            torch.nn.Linear(hidden, y_all.shape[1]),
+        )
+        optimizer = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-4)
+        best, best_epoch, best_state = float("inf"), 0, None
+        for epoch in range(1, epochs + 1):
+            for batch in torch.randperm(len(xt)).split(256):
+                loss = torch.nn.functional.mse_loss(net(xt[batch]), yt[batch])
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+            with torch.no_grad():
+                val_loss = float(torch.nn.functional.mse_loss(net(xv), yv))
+            if val_loss < best:
+                best, best_epoch = val_loss, epoch
+                best_state = {k: v.clone() for k, v in net.state_dict().items()}
+        net.load_state_dict(best_state)
+
+        def predict(features: torch.Tensor) -> np.ndarray:
+            with torch.no_grad():
+                return net(features).numpy().astype(np.float64) * y_scale + y_mean  # noqa: B023
+
+        y_test = np.asarray(test_targets[name], np.float64).reshape(len(test_features), -1)
+        results[name] = scored(y_test, predict(x_test), (splits or {}).get(name))
+        results[name] |= {"train_r2": r2_score(y_all, predict(tensor(x))), "epochs": best_epoch}
     return results

@@ -1,14 +1,15 @@
-"""The main job (``make quickstart``): train a working policy, evaluate it with LeRobot, then demo the pixel
-pipeline. A few minutes on 2 CPU cores.
+"""The main job (``make quickstart``): train a working policy from true state and one from the cameras,
+and evaluate each with LeRobot. A few minutes on 2 CPU cores.
 
 1. **The method, from true state.** O2O-TD3 with the shipped recipe (``configs/recipes/reach_state.json``:
    TD3+BC offline on the 10 shipped Reach demos, then online with hindsight goals, the better of the RL and
    the offline actor, and a Q-filtered BC term), with a cut online budget.
-2. **LeRobot's own evaluation.** ``lerobot-eval`` on the saved policy; its success rate is read from the
-   ``eval_info.json`` it writes. The job fails if the policy does not work (below ``min_success``).
-3. **The pixel pipeline, as a demo.** A CURL encoder pretrained briefly on the demos' three camera views and
-   O2O-TD3 on its frozen features, with budgets far below what learns from pixels: it shows every stage
-   runs (record → pretrain → train → evaluate), not the method's pixel results (docs/benchmarks.md).
+2. **The same method from the three cameras.** 10 Reach demos recorded at the pixel recipe's 64 px, then
+   the shipped label-free pixel recipe (``configs/recipes/reach_pixels.json``) on the frozen features of the
+   shipped CURL encoder (``encoders/reach_64_hindsight``, pretrained on non-expert frames without a
+   simulator label), with a cut online budget.
+3. **LeRobot's own evaluation.** ``lerobot-eval`` on each saved policy; its success rate is read from the
+   ``eval_info.json`` it writes. The job fails if a policy does not work (below ``min_success``).
 
 Everything goes to ``output_dir``; an existing one is replaced only with ``--overwrite=true``.
 """
@@ -30,20 +31,20 @@ ROOT = Path(__file__).resolve().parents[2]
 @dataclass
 class QuickstartConfig:
     task: str = "reach"  # the task the main job trains on
-    state_config: str = "configs/recipes/reach_state.json"  # the shipped recipe's training config
+    state_config: str = "configs/recipes/reach_state.json"  # the shipped state recipe
     online_steps: int = 2000  # env steps online for the state policy (the recipe: 10000 on Reach)
     eval_episodes: int = 20  # episodes per evaluation, and for lerobot-eval
     min_success: float = 80.0  # lerobot-eval success (%) below which the job reports a failure
-    pixels: bool = True  # also run the pixel-pipeline demo (step 3)
-    pixel_pretrain_updates: int = 30  # CURL updates in the demo (a real encoder: 1600)
-    pixel_offline_steps: int = 500  # offline updates in the demo (the paper: 5000)
-    pixel_online_steps: int = 1000  # online env steps in the demo (the paper's Reach budget: 10000+)
+    pixels: bool = True  # also train and evaluate the pixel policy (step 2)
+    pixel_config: str = "configs/recipes/reach_pixels.json"  # the shipped label-free pixel recipe
+    pixel_encoder: str = "encoders/reach_64_hindsight"  # the shipped CURL encoder the recipe reads
+    pixel_online_steps: int = 3000  # env steps online for the pixel policy (the recipe: 10000)
     seed: int = 0  # seeds everything
     output_dir: str = "outputs/quickstart"  # everything the job writes goes here
     overwrite: bool = False  # replace an existing output_dir (never without this flag)
 
     def __post_init__(self):
-        for name in ("online_steps", "eval_episodes", "pixel_pretrain_updates", "pixel_online_steps"):
+        for name in ("online_steps", "eval_episodes", "pixel_online_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name}={getattr(self, name)}: use 1 or more")
         if not 0.0 <= self.min_success <= 100.0:
@@ -59,70 +60,70 @@ def run(cfg: QuickstartConfig) -> None:
             )
         shutil.rmtree(out)
     start = time.perf_counter()
-    steps = 3 if cfg.pixels else 2
+    from lerobot_o2o.rl.evaluate import lerobot_env_args, run_lerobot_eval
 
+    steps = 4 if cfg.pixels else 2
     print(f"[1/{steps}] O2O-TD3 from true state on {cfg.task} ({cfg.state_config})", flush=True)
-    state_run = _train(
-        cfg, [f"--config_path={ROOT / cfg.state_config}"], out / "state", cfg.online_steps, cfg.eval_episodes
-    )
-
-    print(f"[2/{steps}] lerobot-eval on the trained policy ({cfg.eval_episodes} episodes)", flush=True)
-    from lerobot_o2o.rl.evaluate import run_lerobot_eval
-
-    overall = run_lerobot_eval(
-        state_run / "policy",
-        cfg.task,
-        out / "state_lerobot_eval",
-        cfg.eval_episodes,
-        cfg.seed,
-        ("--env.obs_type=state",),
-    )
-    success = float(overall["pc_success"])
-
-    pixel_run = encoder = None
+    runs = {
+        "state": _train(cfg, [f"--config_path={ROOT / cfg.state_config}"], out / "state", cfg.online_steps)
+    }
     if cfg.pixels:
-        print(f"[3/{steps}] demo of the pixel pipeline (budgets far below what learns)", flush=True)
-        encoder = _pretrain(cfg, out / "pixels_encoder")
-        pixel_run = _train(
+        recipe = json.loads((ROOT / cfg.pixel_config).read_text())
+        demos = _record_demos(cfg, recipe, out / "datasets")
+        print(f"[3/{steps}] O2O-TD3 from the cameras ({cfg.pixel_config}, {cfg.pixel_encoder})", flush=True)
+        runs["pixels"] = _train(
             cfg,
             [
-                f"--config_path={ROOT / 'configs' / 'paper' / 'tasks' / f'{cfg.task}_pixels.json'}",
-                f"--policy.encoder_path={encoder}",
-                f"--policy.offline_steps={cfg.pixel_offline_steps}",
-                f"--policy.transition_steps={cfg.pixel_online_steps // 2}",
+                f"--config_path={ROOT / cfg.pixel_config}",
+                f"--policy.encoder_path={ROOT / cfg.pixel_encoder}",
+                f"--dataset.root={demos}",
             ],
             out / "pixels",
             cfg.pixel_online_steps,
-            eval_episodes=10,  # ten envs rendering three views each
         )
 
-    rows = [json.loads(line) for line in (state_run / "eval.jsonl").read_text().splitlines()]
+    print(f"[{steps}/{steps}] lerobot-eval on each policy ({cfg.eval_episodes} episodes)", flush=True)
+    scores = {}
+    for name, run_dir in runs.items():
+        policy = json.loads((run_dir / "policy" / "config.json").read_text())
+        overall = run_lerobot_eval(
+            run_dir / "policy",
+            cfg.task,
+            out / f"{name}_lerobot_eval",
+            cfg.eval_episodes,
+            cfg.seed,
+            lerobot_env_args(policy),
+        )
+        scores[name] = float(overall["pc_success"])
+
     print(f"\nquickstart done in {time.perf_counter() - start:.0f} s")
-    print(f"  state policy, success by online env step: {_curve(rows)}")
-    print(f"  lerobot-eval ({cfg.eval_episodes} episodes): {success:.0f}% success")
-    print(f"  policy (LeRobot format): {state_run / 'policy'}")
-    print(f"  eval log and curve:      {state_run / 'eval.csv'}, {state_run / 'learning_curve.png'}")
-    print(f"  lerobot-eval videos:     {out / 'state_lerobot_eval' / 'videos'}")
-    if pixel_run is not None:
-        pixel_rows = [json.loads(line) for line in (pixel_run / "eval.jsonl").read_text().splitlines()]
-        print(f"  pixel demo (not a result), success by online env step: {_curve(pixel_rows)}")
-        print(f"  pixel demo: encoder {encoder}, policy {pixel_run / 'policy'}")
-    if success < cfg.min_success:
+    for name, run_dir in runs.items():
+        rows = [json.loads(line) for line in (run_dir / "eval.jsonl").read_text().splitlines()]
+        print(f"  {name} policy, success by online env step: {_curve(rows)}")
+        print(f"    lerobot-eval ({cfg.eval_episodes} episodes): {scores[name]:.0f}% success")
+        print(f"    policy (LeRobot format): {run_dir / 'policy'}")
+        print(f"    eval log and curve: {run_dir / 'eval.csv'}, {run_dir / 'learning_curve.png'}")
+        print(f"    lerobot-eval videos: {out / f'{name}_lerobot_eval' / 'videos'}")
+    failed = {name: score for name, score in scores.items() if score < cfg.min_success}
+    if failed:
         raise QuickstartFailed(
-            f"the state policy scored {success:.0f}% in lerobot-eval, below {cfg.min_success:.0f}%: "
-            f"see {state_run / 'eval.csv'}"
+            ", ".join(
+                f"the {name} policy scored {score:.0f}% in lerobot-eval, below {cfg.min_success:.0f}%: "
+                f"see {runs[name] / 'eval.csv'}"
+                for name, score in failed.items()
+            )
         )
 
 
 class QuickstartFailed(O2OError):
-    """The main job ran, but its policy does not work."""
+    """The main job ran, but a policy does not work."""
 
 
 def _curve(rows: list[dict]) -> str:
     return ", ".join(f"{r['env_step']}: {r['success']:.0%}" for r in rows)
 
 
-def _train(cfg: QuickstartConfig, args: list[str], out: Path, online_steps: int, eval_episodes: int) -> Path:
+def _train(cfg: QuickstartConfig, args: list[str], out: Path, online_steps: int) -> Path:
     import draccus
 
     import lerobot_policy_o2o  # noqa: F401  (the LeRobot configs)
@@ -133,7 +134,7 @@ def _train(cfg: QuickstartConfig, args: list[str], out: Path, online_steps: int,
         args=[
             *args,
             f"--online_steps={online_steps}",
-            f"--eval.episodes={eval_episodes}",
+            f"--eval.episodes={cfg.eval_episodes}",
             f"--checkpoint_every={online_steps}",
             f"--seed={cfg.seed}",
             f"--output_dir={out}",
@@ -142,17 +143,26 @@ def _train(cfg: QuickstartConfig, args: list[str], out: Path, online_steps: int,
     return train(tcfg)
 
 
-def _pretrain(cfg: QuickstartConfig, out: Path) -> Path:
-    from lerobot_o2o.scripts import pretrain as pretrain_cli
+def _record_demos(cfg: QuickstartConfig, recipe: dict, root: Path) -> Path:
+    """The pixel recipe's 10 expert demos at its frame size, cameras and rig (the shipped datasets are
+    recorded at 100 px; the recipe reads 64 px frames)."""
+    from lerobot_o2o.scripts import record as record_cli
 
-    pcfg = pretrain_cli.PretrainConfig(
-        dataset=pretrain_cli.DatasetInputConfig(
-            repo_id=f"lerobot_o2o/{cfg.task}_expert", root=str(ROOT / "datasets" / f"{cfg.task}_expert")
-        ),
-        output_dir=str(out),
+    encoder = json.loads((ROOT / cfg.pixel_encoder / "config.json").read_text())
+    name = Path(recipe["dataset"]["root"]).name
+    rcfg = record_cli.RecordConfig(
+        task=cfg.task,
+        mode="expert",
+        num_episodes=10,
+        seed=cfg.seed,
+        cameras=encoder["cameras"],
+        image_size=encoder["image_size"],
+        camera_rig=encoder["camera_rig"],
+        dataset=record_cli.DatasetOutputConfig(repo_id=recipe["dataset"]["repo_id"], root=str(root / name)),
     )
-    pcfg.curl.updates, pcfg.curl.seed = cfg.pixel_pretrain_updates, cfg.seed
-    return pretrain_cli.run(pcfg)
+    print(f"[2/4] {rcfg.num_episodes} expert demos at {rcfg.image_size} px for the pixel recipe", flush=True)
+    record_cli.run(rcfg)
+    return root / name
 
 
 def main(args: list[str] | None = None) -> None:
