@@ -207,11 +207,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_for(path: Path, text: str, timeout: float, process: subprocess.Popen) -> str:
+def wait_for(path: Path, text: str, timeout: float, process: subprocess.Popen, after: int = 0) -> str:
+    """Wait until ``text`` is in the log at ``path`` past its first ``after`` characters."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         log = path.read_text(errors="replace") if path.exists() else ""
-        if text in log:
+        if text in log[after:]:
             return log
         if process.poll() is not None:
             break
@@ -248,25 +249,33 @@ def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, t
     learner = subprocess.Popen(
         [*learner_cmd, *args], cwd=tmp_path, env=env, stdout=logs.open("w"), stderr=subprocess.STDOUT
     )
+    # the actor starts beside the learner (its start-up overlaps the learner's): it retries the connection
+    # until the learner's gRPC server is up, as LeRobot's actor does
+    actor = subprocess.Popen(
+        [sys.executable, "-m", "lerobot_o2o.lerobot_rl.actor", *args],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=(tmp_path / "actor.err").open("w"),
+    )
     try:
-        wait_for(logs, "gRPC server started", 120, learner)
-        actor = subprocess.run(
-            [sys.executable, "-m", "lerobot_o2o.lerobot_rl.actor", *args],
-            cwd=tmp_path,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        assert actor.wait(timeout=300) == 0, (tmp_path / "actor.err").read_text()[-3000:]
         actor_log = (Path(f"{out}_actor") / "logs" / "actor_o2o_td3_reach.log").read_text()
-        assert actor.returncode == 0, actor.stderr[-3000:]
-        # its first env step came after the learner's end-of-offline weights (the hand-over)
-        loaded = [int(n) for n in re.findall(r"weights of update (\d+) loaded", actor_log)]
-        assert loaded and loaded[0] >= 50, actor_log[-2000:]
+        # its first env step came after the learner's end-of-offline weights (the hand-over), though
+        # it may have received earlier ones while it waited
+        acting = re.search(r"acting from update (\d+) \(env step 0\)", actor_log)
+        assert acting and int(acting.group(1)) >= 50, actor_log[-2000:]
         assert "[ACTOR] step 200:" in actor_log  # 200 env steps, 4 episodes
-        log = wait_for(logs, "Checkpoint policy after step", 120, learner)
-        assert "Unhandled exception" not in log  # (LeRobot's learner logs a failed loop so, and stops)
+        # a checkpoint begun after the actor's last transition, so that it holds them, and finished (its
+        # dataset written: LeRobot logs "Resume training" then)
+        begun = len(logs.read_text(errors="replace"))
+        log = wait_for(logs, "Checkpoint policy after step", 120, learner, after=begun)
+        wait_for(
+            logs, "Resume training", 120, learner, after=log.index("Checkpoint policy after step", begun)
+        )
+        assert "Unhandled exception" not in logs.read_text()  # (LeRobot's learner logs a failed loop so)
     finally:
+        actor.kill()
         learner.send_signal(signal.SIGINT)
         learner.wait(timeout=60)
     last = out / "checkpoints" / "last"

@@ -139,6 +139,7 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
         if shutdown_event.is_set():
             return
         start = load_latest(block=True)
+    logging.info("[ACTOR] acting from update %d (env step %d)", int(policy.num_updates), start)
     first, step = start, start
     obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
     batch, episode, episode_return = observe(obs), [], 0.0
