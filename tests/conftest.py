@@ -136,3 +136,10 @@ def smoke_run(tmp_path_factory):
     from lerobot_o2o.rl.trainer import train
 
     return train(small_config(tmp_path_factory.mktemp("smoke") / "run"))
+
+
+def pytest_collection_modifyitems(config, items):
+    # The slow tests first (a stable sort: each group keeps its order): the two xdist workers then start on
+    # the long ones side by side and the many short ones even out the end, where one long test would
+    # otherwise run alone on one worker while the other sits idle.
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
