@@ -53,7 +53,7 @@ from lerobot_o2o.encoders import CurlConfig, CurlModel, FrozenEncoder
 from lerobot_o2o.encoders.augment import center_crop, random_crop
 from lerobot_o2o.encoders.dataset import Frames, load_frames
 from lerobot_o2o.encoders.pretrain import METRICS_NAME, pretrain, write_output
-from lerobot_o2o.encoders.probe import TARGETS, linear_probe, near_block_split, probe_targets
+from lerobot_o2o.encoders.probe import TARGETS, linear_probe, mlp_probe, near_block_split, probe_targets
 from lerobot_o2o.envs import CAMERA_NAMES
 from lerobot_o2o.envs.cameras import DEFAULT_RIG, RIGS
 from lerobot_o2o.errors import ConfigError
@@ -175,9 +175,10 @@ class ProbeData:
 
     fit: Frames
     test: Frames
+    readout: str = "linear"  # linear: ridge (the default); mlp: a 2-hidden-layer MLP per target
 
     def probe(self, encoder: FrozenEncoder) -> dict:
-        return linear_probe(
+        return (mlp_probe if self.readout == "mlp" else linear_probe)(
             features(encoder, self.fit),
             probe_targets(self.fit.state, self.fit.environment_state),
             self.fit.episode_index,
@@ -447,6 +448,12 @@ def main() -> None:
         "for the pretrained cells)",
     )
     parser.add_argument(
+        "--readout",
+        choices=["linear", "mlp"],
+        default="linear",
+        help="the probe: ridge regression, or an MLP per target (the readout a policy applies; --encoders)",
+    )
+    parser.add_argument(
         "--redo_throughput", action="store_true", help="re-time throughput (e.g. on a quiet machine)"
     )
     args = parser.parse_args()
@@ -507,7 +514,7 @@ def main() -> None:
             heldout_root(work_dir, task, m, args.heldout_episodes, size, cams, args.camera_rig)
             for m in HELDOUT_SEEDS
         ]
-        return ProbeData(fit, concat([load_frames(root, cams, size) for root in heldout]))
+        return ProbeData(fit, concat([load_frames(root, cams, size) for root in heldout]), args.readout)
 
     if args.encoders:  # only these folders: the quick check of a variant
         keys = []

@@ -1,4 +1,4 @@
-"""The linear probe behind benchmarks/encoder_probe.py: what it recovers, what it refuses, what it targets."""
+"""The linear (and MLP) probe behind benchmarks/encoder_probe.py: what it recovers, what it refuses, what it targets."""
 
 import numpy as np
 import pytest
@@ -6,6 +6,7 @@ import pytest
 from lerobot_o2o.encoders.probe import (
     TARGETS,
     linear_probe,
+    mlp_probe,
     near_block_split,
     probe_targets,
     r2_score,
@@ -43,6 +44,20 @@ def test_a_linear_target_is_recovered_on_held_out_episodes_and_noise_is_not():
     # errors in the target's unit, per coordinate: ~0 where recovered, the spread (predicting the mean) where not
     assert max(result["linear"]["rmse"]) < 0.1 * min(result["linear"]["spread"])
     np.testing.assert_allclose(result["noise"]["rmse"], result["noise"]["spread"], rtol=0.1)
+
+
+def test_the_mlp_probe_reads_a_position_a_linear_probe_cannot_with_the_same_results_layout():
+    # a target that is the absolute value of a feature: no linear readout holds it, an MLP does
+    rng = np.random.default_rng(0)
+    x_train, x_test = rng.standard_normal((400, 4)), rng.standard_normal((200, 4))
+    episodes = np.repeat(np.arange(20), 20)
+    targets = ({"abs": np.abs(x_train[:, :2])}, {"abs": np.abs(x_test[:, :2])})
+    near = {"abs": {"near": x_test[:, 0] > 0, "elsewhere": x_test[:, 0] <= 0}}
+    linear = linear_probe(x_train, targets[0], episodes, x_test, targets[1], splits=near)
+    mlp = mlp_probe(x_train, targets[0], episodes, x_test, targets[1], splits=near, hidden=32, epochs=40)
+    assert linear["abs"]["r2"] < 0.1 and mlp["abs"]["r2"] > 0.8
+    assert set(mlp["abs"]) == set(linear["abs"]) - {"alpha"} | {"epochs"}
+    assert mlp["abs"]["split"]["near"]["frames"] + mlp["abs"]["split"]["elsewhere"]["frames"] == 200
 
 
 def test_a_constant_target_has_no_r2_and_one_episode_cannot_select_alpha():
