@@ -67,7 +67,10 @@ class RecordConfig:
 
 
 def run(cfg: RecordConfig):
+    import datasets
     from lerobot_o2o.data.record import RecordingSpec, check_destination, record
+
+    datasets.disable_progress_bars()  # a "Map" bar per saved episode would drown the recording's own
 
     spec = RecordingSpec(
         task=cfg.task,
