@@ -16,7 +16,8 @@ finger opening, goal - gripper, block - gripper; ridge alpha chosen on an episod
 (lerobot_o2o.encoders.probe). The block seen from the gripper is also scored apart on the held-out frames where
 the gripper is within 10 cm of the block (where a grasp is decided) and elsewhere (``split`` in its probe).
 
-``--encoders`` probes existing encoder folders (any lerobot-o2o-pretrain output) on the same frames of each
+``--encoders`` probes existing encoder folders (any lerobot-o2o-pretrain output, or a saved pixel policy's
+folder: the encoder it reads, fine-tuned or not) on the same frames of each
 task in ``--tasks``, as cells ``<task>/<--tag>/<folder name>``: the quick check of an encoder variant before
 spending RL runs on it (a Reach probe takes about a minute; an RL cell from pixels 15). ``--camera_rig`` and
 ``--cameras`` render the held-out episodes with the encoders' rig and cameras (cameras default to the union of
@@ -135,8 +136,36 @@ def get_encoder(
     return FrozenEncoder.from_pretrained(folder), info
 
 
+def policy_encoder(folder: Path) -> tuple[FrozenEncoder, dict]:
+    """The encoder a saved pixel policy reads (``encoder.*`` of its weights: after the critic's fine-tuning
+    when the policy fine-tuned it), with the policy's ``encoder_config``."""
+    from safetensors.torch import load_file
+
+    from lerobot_o2o.encoders.model import PixelEncoder
+
+    config = CurlConfig(**json.loads((folder / "config.json").read_text())["encoder_config"])
+    prefix = "encoder.encoder."
+    weights = {
+        k[len(prefix) :]: v
+        for k, v in load_file(folder / "model.safetensors").items()
+        if k.startswith(prefix)
+    }
+    network = PixelEncoder(config)
+    network.load_state_dict(weights)
+    encoder = FrozenEncoder(network.eval(), config)
+    return encoder, {
+        "folder": str(folder),
+        "policy": True,
+        "cameras": list(encoder.cameras),
+        "camera_rig": config.camera_rig,
+    }
+
+
 def folder_encoder(folder: Path) -> tuple[FrozenEncoder, dict]:
-    """An encoder pretrained elsewhere, with what its pretraining wrote about itself (when it did)."""
+    """An encoder pretrained elsewhere, with what its pretraining wrote about itself (when it did); or, for a
+    saved policy's folder, the encoder that policy reads (:func:`policy_encoder`)."""
+    if json.loads((folder / "config.json").read_text()).get("encoder_config"):
+        return policy_encoder(folder)
     encoder = FrozenEncoder.from_pretrained(folder)
     metrics_file = folder / METRICS_NAME
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}

@@ -54,7 +54,7 @@ def test_the_mlp_probe_reads_a_position_a_linear_probe_cannot_with_the_same_resu
     targets = ({"abs": np.abs(x_train[:, :2])}, {"abs": np.abs(x_test[:, :2])})
     near = {"abs": {"near": x_test[:, 0] > 0, "elsewhere": x_test[:, 0] <= 0}}
     linear = linear_probe(x_train, targets[0], episodes, x_test, targets[1], splits=near)
-    mlp = mlp_probe(x_train, targets[0], episodes, x_test, targets[1], splits=near, hidden=32, epochs=40)
+    mlp = mlp_probe(x_train, targets[0], episodes, x_test, targets[1], splits=near, hidden=32, epochs=300)
     assert linear["abs"]["r2"] < 0.1 and mlp["abs"]["r2"] > 0.8
     assert set(mlp["abs"]) == set(linear["abs"]) - {"alpha"} | {"epochs"}
     assert mlp["abs"]["split"]["near"]["frames"] + mlp["abs"]["split"]["elsewhere"]["frames"] == 200
