@@ -194,6 +194,7 @@ SMOKE_ARGS = [
     "--eval.episodes=2",
     "--checkpoint_every=100",
     "--batch_size=64",
+    "--policy.hidden_dims=[64,64]",  # plumbing, not learning: FERM's 1024-wide MLPs cost most of the time
 ]
 
 

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[2]
 class QuickstartConfig:
     task: str = "reach"  # the task the main job trains on
     state_config: str = "configs/recipes/reach_state.json"  # the shipped state recipe
-    online_steps: int = 2000  # env steps online for the state policy (the recipe: 10000 on Reach)
+    online_steps: int = 1000  # env steps online for the state policy (the recipe: 10000 on Reach)
     eval_episodes: int = 20  # episodes per evaluation, and for lerobot-eval
     min_success: float = 80.0  # lerobot-eval success (%) below which the job reports a failure
     pixels: bool = True  # also train and evaluate the pixel policy (step 2)
