@@ -145,20 +145,18 @@ def policy_encoder(folder: Path) -> tuple[FrozenEncoder, dict]:
 
     config = CurlConfig(**json.loads((folder / "config.json").read_text())["encoder_config"])
     prefix = "encoder.encoder."
-    weights = {
-        k[len(prefix) :]: v
-        for k, v in load_file(folder / "model.safetensors").items()
-        if k.startswith(prefix)
-    }
+    tensors = load_file(folder / "model.safetensors")
     network = PixelEncoder(config)
-    network.load_state_dict(weights)
+    network.load_state_dict({k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)})
     encoder = FrozenEncoder(network.eval(), config)
-    return encoder, {
+    info = {
         "folder": str(folder),
-        "policy": True,
+        "updates": config.updates,  # its pretraining's; the policy's updates since then below
+        "policy_updates": int(tensors["num_updates"]) if "num_updates" in tensors else None,
         "cameras": list(encoder.cameras),
         "camera_rig": config.camera_rig,
     }
+    return encoder, info
 
 
 def folder_encoder(folder: Path) -> tuple[FrozenEncoder, dict]:
