@@ -59,6 +59,7 @@ from lerobot_o2o.envs import CAMERA_NAMES
 from lerobot_o2o.envs.cameras import DEFAULT_RIG, RIGS
 from lerobot_o2o.errors import ConfigError
 from lerobot_o2o.utils.io import write_json
+from lerobot_o2o.utils.provenance import provenance
 
 CAMERA_SETS = {"gsi": ["global", "wrist", "goal"], "no_goal": ["global", "wrist"]}
 ENCODERS = ("expert", "non_expert", "random")
@@ -502,6 +503,7 @@ def main() -> None:
         lerobot_o2o=lerobot_o2o.__version__,
         data_dir=str(data_dir),
         heldout={m: f"{args.heldout_episodes} episodes from seed {s}" for m, s in HELDOUT_SEEDS.items()},
+        provenance=provenance(),
     )
     if args.camera_rig is not None:
         results["heldout_camera_rig"] = args.camera_rig
