@@ -108,6 +108,19 @@ def r2_score(y: np.ndarray, y_pred: np.ndarray, min_variance: float = 1e-10) -> 
     return float(1.0 - ((y - y_pred) ** 2).sum() / sst)
 
 
+def validation_frames(episodes: np.ndarray, val_fraction: float = 0.2, seed: int = 0) -> np.ndarray:
+    """A boolean mask of the frames of a random ``val_fraction`` of the episodes (frames of one episode are
+    strongly correlated, so the split is by episode)."""
+    unique = np.unique(episodes)
+    if len(unique) < 2:
+        raise ConfigError(
+            f"a validation split needs >= 2 episodes in the fitting set, found {len(unique)}: fit the probe on "
+            "a dataset of 2 or more episodes (lerobot-o2o-record --num_episodes)"
+        )
+    n_val = max(1, round(val_fraction * len(unique)))
+    return np.isin(episodes, np.random.default_rng(seed).choice(unique, n_val, replace=False))
+
+
 def select_alpha(
     x: np.ndarray,
     y: np.ndarray,
@@ -117,15 +130,7 @@ def select_alpha(
     seed: int = 0,
 ) -> tuple[float, dict[float, float | None]]:
     """The alpha with the best validation R² on a random ``val_fraction`` of the episodes."""
-    unique = np.unique(episodes)
-    rng = np.random.default_rng(seed)
-    n_val = max(1, round(val_fraction * len(unique)))
-    if len(unique) < 2:
-        raise ConfigError(
-            f"alpha selection needs >= 2 episodes in the fitting set, found {len(unique)}: fit the probe on a "
-            "dataset of 2 or more episodes (lerobot-o2o-record --num_episodes)"
-        )
-    val = np.isin(episodes, rng.choice(unique, n_val, replace=False))
+    val = validation_frames(episodes, val_fraction, seed)
     scores = {a: r2_score(y[val], RidgeProbe.fit(x[~val], y[~val], a).predict(x[val])) for a in alphas}
     valid = {a: s for a, s in scores.items() if s is not None}
     best = max(valid, key=valid.get) if valid else alphas[len(alphas) // 2]
@@ -199,9 +204,7 @@ def mlp_probe(
     def tensor(a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor((np.asarray(a, np.float64) - x_mean) / x_scale, dtype=torch.float32)
 
-    unique = np.unique(train_episodes)
-    rng = np.random.default_rng(seed)
-    val = np.isin(train_episodes, rng.choice(unique, max(1, round(0.2 * len(unique))), replace=False))
+    val = validation_frames(train_episodes, seed=seed)
     xt, xv, x_test = tensor(x[~val]), tensor(x[val]), tensor(test_features)
     results = {}
     for name, y_all in train_targets.items():
