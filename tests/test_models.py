@@ -108,7 +108,7 @@ def test_the_shipped_encoder_is_the_pixel_recipes_label_free_encoder_and_the_qui
     pretrain = json.loads((ROOT / "configs/data/pretrain/reach_64_hindsight.json").read_text())
     assert made["curl"] | pretrain["curl"] == made["curl"]
     assert Path(made["output_dir"]).name == Path(recipe["policy"]["encoder_path"]).name
-    demos = json.loads((ROOT / "configs/data/record/reach_expert_64.json").read_text())
+    demos = json.loads((ROOT / cfg.pixel_demos).read_text())
     assert (encoder.cameras, encoder.config.image_size) == (demos["cameras"], demos["image_size"])
     assert Path(demos["dataset"]["root"]) == Path(recipe["dataset"]["root"])
     # no simulator label: the head that regresses the simulator's state was off

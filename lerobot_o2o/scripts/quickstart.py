@@ -38,6 +38,7 @@ class QuickstartConfig:
     pixels: bool = True  # also train and evaluate the pixel policy (step 2)
     pixel_config: str = "configs/recipes/reach_pixels.json"  # the shipped label-free pixel recipe
     pixel_encoder: str = "encoders/reach_64_hindsight"  # the shipped CURL encoder the recipe reads
+    pixel_demos: str = "configs/data/record/reach_expert_64.json"  # the record config of the recipe's demos
     pixel_online_steps: int = 3000  # env steps online for the pixel policy (the recipe: 10000)
     seed: int = 0  # seeds everything
     output_dir: str = "outputs/quickstart"  # everything the job writes goes here
@@ -68,8 +69,7 @@ def run(cfg: QuickstartConfig) -> None:
         "state": _train(cfg, [f"--config_path={ROOT / cfg.state_config}"], out / "state", cfg.online_steps)
     }
     if cfg.pixels:
-        recipe = json.loads((ROOT / cfg.pixel_config).read_text())
-        demos = _record_demos(cfg, recipe, out / "datasets")
+        demos = _record_demos(cfg, out / "datasets")
         print(f"[3/{steps}] O2O-TD3 from the cameras ({cfg.pixel_config}, {cfg.pixel_encoder})", flush=True)
         runs["pixels"] = _train(
             cfg,
@@ -143,26 +143,20 @@ def _train(cfg: QuickstartConfig, args: list[str], out: Path, online_steps: int)
     return train(tcfg)
 
 
-def _record_demos(cfg: QuickstartConfig, recipe: dict, root: Path) -> Path:
-    """The pixel recipe's 10 expert demos at its frame size, cameras and rig (the shipped datasets are
-    recorded at 100 px; the recipe reads 64 px frames)."""
+def _record_demos(cfg: QuickstartConfig, root: Path) -> Path:
+    """The pixel recipe's 10 expert demos (its record config: 64 px, where the shipped datasets are 100 px),
+    recorded under ``root``."""
+    import draccus
+
     from lerobot_o2o.scripts import record as record_cli
 
-    encoder = json.loads((ROOT / cfg.pixel_encoder / "config.json").read_text())
-    name = Path(recipe["dataset"]["root"]).name
-    rcfg = record_cli.RecordConfig(
-        task=cfg.task,
-        mode="expert",
-        num_episodes=10,
-        seed=cfg.seed,
-        cameras=encoder["cameras"],
-        image_size=encoder["image_size"],
-        camera_rig=encoder["camera_rig"],
-        dataset=record_cli.DatasetOutputConfig(repo_id=recipe["dataset"]["repo_id"], root=str(root / name)),
+    rcfg = draccus.parse(
+        record_cli.RecordConfig, config_path=ROOT / cfg.pixel_demos, args=[f"--seed={cfg.seed}"]
     )
+    rcfg.dataset.root = str(root / Path(rcfg.dataset.root).name)
     print(f"[2/4] {rcfg.num_episodes} expert demos at {rcfg.image_size} px for the pixel recipe", flush=True)
     record_cli.run(rcfg)
-    return root / name
+    return Path(rcfg.dataset.root)
 
 
 def main(args: list[str] | None = None) -> None:
