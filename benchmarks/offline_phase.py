@@ -24,7 +24,8 @@ Variants (each a config of the same trainer; online_steps=0, so only the offline
                            advantage over the BC action is positive
 Writes benchmarks/results/offline_phase_<task>_<obs>.json (resumable: finished cells are skipped); pixel cells
 are keyed ``<encoder folder name>/<variant>/seed<k>``, e.g. ``--obs pixels --encoder outputs/encoders/reach_expert``;
-``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%).
+``--eval-episodes N`` other than 20 appends ``/eval<N>`` (20 episodes resolve 5 points; 100 tell 10% from 15%), and
+``--offline-steps N`` other than the base config's own inserts ``/offline<N>`` before it.
 """
 
 from __future__ import annotations
@@ -115,13 +116,26 @@ def run_cell(
     }
 
 
+def base_offline_steps(task: str, obs: str, method: str | None) -> int:
+    """The offline phase's length in the config the cells start from (the method's, else the trainer's)."""
+    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
+
+    if method is None:
+        return O2OTD3Config.offline_steps
+    from lerobot_o2o.bench.cells import compose
+
+    return compose(task, method, obs)["policy"].get("offline_steps", O2OTD3Config.offline_steps)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="reach")
     parser.add_argument("--obs", default="state", choices=["state", "pixels"])
     parser.add_argument("--encoder", default=None, help="pretrained encoder folder (pixels)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
-    parser.add_argument("--offline-steps", type=int, default=5000)
+    parser.add_argument(
+        "--offline-steps", type=int, default=None, help="updates (default: the base config's own)"
+    )
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
     parser.add_argument(
         "--method",
@@ -133,11 +147,16 @@ def main() -> None:
         "--torch-threads", type=int, default=0, help="0: the trainer's choice; 1 beside another run"
     )
     args = parser.parse_args()
+    base_steps = base_offline_steps(args.task, args.obs, args.method)
+    args.offline_steps = args.offline_steps or base_steps
     path = Path(f"benchmarks/results/offline_phase_{args.task}_{args.obs}.json")
     # pixel cells are keyed by their encoder too: the same variant on two encoders is two cells
     prefix = f"{Path(args.encoder).name}/" if args.obs == "pixels" and args.encoder else ""
     prefix += f"{args.method}/" if args.method else ""
     suffix = "" if args.eval_episodes == 20 else f"/eval{args.eval_episodes}"
+    # a budget other than the base config's own is another cell: ``/offline<N>`` keeps the two apart
+    if args.offline_steps != base_steps:
+        suffix = f"/offline{args.offline_steps}{suffix}"
     results = json.loads(path.read_text()) if path.exists() else {}
     from lerobot_o2o.utils.io import write_json  # lazily, like the trainer: --help stays fast
 
