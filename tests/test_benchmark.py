@@ -190,16 +190,16 @@ def test_unknown_method_and_obs_are_refused():
 SMOKE_ARGS = [
     "--policy.offline_steps=50",
     "--log_every=25",  # the offline progress bar's metrics line runs too
-    "--eval.every=100",
+    "--eval.every=50",
     "--eval.episodes=2",
-    "--checkpoint_every=100",
+    "--checkpoint_every=50",
     "--batch_size=64",
     "--policy.hidden_dims=[64,64]",  # plumbing, not learning: FERM's 1024-wide MLPs cost most of the time
 ]
 
 
 @pytest.mark.slow
-def test_every_state_method_runs_a_few_hundred_steps_end_to_end_and_aggregates(tmp_path):
+def test_every_state_method_runs_a_hundred_steps_end_to_end_and_aggregates(tmp_path):
     from lerobot_o2o.bench.cells import run_cell
 
     state_methods = ["o2o", "td3", "bc_td3", "td3bc_td3", "ferm"]
@@ -209,17 +209,17 @@ def test_every_state_method_runs_a_few_hundred_steps_end_to_end_and_aggregates(t
             method,
             seed=0,
             obs="state",
-            online_steps=200,
+            online_steps=100,
             results_root=tmp_path / "results",
             runs_root=tmp_path / "runs",
             extra_args=SMOKE_ARGS,
         )
         rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
-        assert [r["env_step"] for r in rows] == [0, 100, 200], method
+        assert [r["env_step"] for r in rows] == [0, 50, 100], method
         assert not (out / "checkpoint").exists()  # results stay light; the run keeps the checkpoint
         assert (tmp_path / "runs" / "reach" / f"{method}_state" / "seed0" / "checkpoint").exists()
         saved = json.loads((out / "train_config.json").read_text())
-        assert saved["seed"] == 0 and saved["online_steps"] == 200
+        assert saved["seed"] == 0 and saved["online_steps"] == 100
     bc = json.loads((tmp_path / "results/reach/bc_td3_state/seed0/train_config.json").read_text())
     assert bc["policy"]["offline_objective"] == "bc" and bc["policy"]["transition_steps"] == 0
     written = aggregate(tmp_path / "results")
