@@ -111,3 +111,47 @@ def test_lerobot_eval_on_a_damaged_policy_folder_says_so_in_one_line(tmp_path):
     assert errors == [errors[0]] and errors[0].startswith(f"lerobot-eval: error: {weights} cannot be read"), (
         errors
     )
+
+
+def _as_saved_before_trials(folder: Path) -> dict:
+    """Rewrite ``folder``'s config.json in the layout before the ``trials`` sub-config (the experimental
+    switches at the top level, and ``reward_range``); returns the current layout's dict."""
+    import json
+
+    current = json.loads((folder / "config.json").read_text())
+    old = {k: v for k, v in current.items() if k != "trials"} | current["trials"]
+    (folder / "config.json").write_text(json.dumps(old | {"reward_range": [-1.0, 0.0]}))
+    return current
+
+
+def test_a_policy_folder_saved_before_the_trials_sub_config_loads_and_migrates_to_the_same_policy(tmp_path):
+    import json
+
+    from lerobot_o2o.policies.migrate import main as migrate
+
+    folder = _copy("pick_and_place_state", tmp_path)
+    current = _as_saved_before_trials(folder)
+    shipped = O2OTD3Policy.from_pretrained(MODELS / "pick_and_place_state")
+    loaded = O2OTD3Policy.from_pretrained(folder)  # upgraded in memory, the file left as it was
+    assert loaded.config == shipped.config and "reward_range" in (folder / "config.json").read_text()
+    for (name, a), (_, b) in zip(shipped.state_dict().items(), loaded.state_dict().items(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+    migrate([str(folder)])  # for lerobot-eval, whose parser is LeRobot's: the file rewritten in place
+    assert json.loads((folder / "config.json").read_text()) == current
+    migrate([str(folder)])  # a current folder is left as it is
+
+
+def test_a_policy_folder_with_another_reward_range_is_refused_in_one_line(tmp_path):
+    import json
+
+    from lerobot_o2o.policies.migrate import migrate_folder
+
+    folder = _copy("reach_state", tmp_path)
+    _as_saved_before_trials(folder)
+    config = json.loads((folder / "config.json").read_text())
+    (folder / "config.json").write_text(json.dumps(config | {"reward_range": [0.0, 1.0]}))
+    before = (folder / "config.json").read_text()
+    with pytest.raises(ConfigError, match=r"reward_range=\[0.0, 1.0\], which O2O-TD3 no longer takes"):
+        migrate_folder(folder)
+    assert (folder / "config.json").read_text() == before  # nothing written
+    _refused(folder, "no longer takes")

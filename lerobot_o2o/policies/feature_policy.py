@@ -59,6 +59,16 @@ class FeaturePolicy(PreTrainedPolicy):
         self.explore_info: dict[str, float] = {}
 
     @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, *, config=None, **kwargs):
+        """LeRobot's, with a local folder saved in an earlier config layout read as it is now
+        (``policies/migrate.py``; the same values, so the same policy)."""
+        from lerobot_o2o.policies.migrate import upgraded_config
+
+        if config is None:
+            config = upgraded_config(pretrained_name_or_path)
+        return super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
+
+    @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         """LeRobot's weight loading (``from_pretrained``), strict, with a damaged or mismatched file named in
         one line (``policies/loading.py``)."""
