@@ -6,8 +6,8 @@ Before the ``trials`` sub-config (package commit 79deeb1), an O2O-TD3 ``config.j
 switches at its top level and a ``reward_range`` field, now the env's constant. LeRobot cannot decode such a
 file. ``O2OTD3Policy.from_pretrained`` upgrades it in memory; for ``lerobot-eval``, whose config parser is
 LeRobot's (it says "The fields `actor_recorded_goals`, ... are not valid for O2OTD3Config"), this command
-rewrites the folder's ``config.json`` in place. The values are kept, so the policy is
-the same one; the weights and processors are untouched.
+rewrites the folder's ``config.json`` in place. The values are kept, so the policy is the same one; the
+weights and processors are untouched.
 """
 
 from __future__ import annotations
