@@ -139,9 +139,8 @@ def get_encoder(
 
 def policy_encoder(folder: Path) -> tuple[FrozenEncoder, dict]:
     """The encoder a saved pixel policy reads (``encoder.*`` of its weights: after the critic's fine-tuning
-    when the policy fine-tuned it), with the policy's ``encoder_config``. Read from the weights file, not
-    through the policy class, so that folders saved at earlier commits (whose other config fields have since
-    moved) load too."""
+    when the policy fine-tuned it), with the policy's ``encoder_config``. Read from the weights file alone:
+    the probe needs the encoder's tensors, not the actor, critics and processors ``from_pretrained`` builds."""
     from safetensors.torch import load_file
 
     from lerobot_o2o.encoders.model import PixelEncoder

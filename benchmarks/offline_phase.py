@@ -148,7 +148,8 @@ def main() -> None:
     )
     args = parser.parse_args()
     base_steps = base_offline_steps(args.task, args.obs, args.method)
-    args.offline_steps = args.offline_steps or base_steps
+    if args.offline_steps is None:
+        args.offline_steps = base_steps
     path = Path(f"benchmarks/results/offline_phase_{args.task}_{args.obs}.json")
     # pixel cells are keyed by their encoder too: the same variant on two encoders is two cells
     prefix = f"{Path(args.encoder).name}/" if args.obs == "pixels" and args.encoder else ""

@@ -22,20 +22,12 @@ from lerobot_o2o.errors import ConfigError
 FIXED_REWARD_RANGE = [-1.0, 0.0]  # Fetch's sparse reward, which the critics' target clipping assumes
 
 
-def _moved_to_trials() -> frozenset[str]:
-    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTrials
-
-    return frozenset(f.name for f in fields(O2OTrials))
-
-
-def legacy_fields(names) -> list[str]:
-    """Which of ``names`` are fields an earlier O2O-TD3 config.json had at its top level."""
-    return sorted((_moved_to_trials() | {"reward_range"}).intersection(names))
-
-
 def upgrade_config(raw: dict) -> tuple[dict, list[str]]:
     """``raw`` (a config.json's dict) in the current layout, and what changed (empty: already current)."""
-    if raw.get("type") != "o2o_td3" or not legacy_fields(raw):
+    from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTrials
+
+    moved_to_trials = {f.name for f in fields(O2OTrials)}
+    if raw.get("type") != "o2o_td3" or not (moved_to_trials | {"reward_range"}).intersection(raw):
         return raw, []
     raw, changes = dict(raw), []
     if "reward_range" in raw:
@@ -46,7 +38,7 @@ def upgrade_config(raw: dict) -> tuple[dict, list[str]]:
                 f"is Fetch's, {FIXED_REWARD_RANGE}): retrain the policy with this version"
             )
         changes.append("reward_range dropped (the env's constant)")
-    moved = {k: raw.pop(k) for k in sorted(_moved_to_trials().intersection(raw))}
+    moved = {k: raw.pop(k) for k in sorted(moved_to_trials.intersection(raw))}
     if moved:
         raw["trials"] = {**moved, **(raw.get("trials") or {})}
         changes.append(f"{', '.join(moved)} moved under trials")
