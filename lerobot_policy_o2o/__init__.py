@@ -14,7 +14,9 @@ import lerobot_o2o.lerobot_rl.configuration_o2o_td3_rl  # --policy.type=o2o_td3_
 import lerobot_o2o.policies  # --policy.type=o2o_td3
 from lerobot_o2o.errors import install_one_line_errors
 from lerobot_o2o.policies import lerobot_train_data
+from lerobot_o2o.utils import field_help
 
+field_help.install()  # LeRobot's commands parse after plugin discovery: each field's help found once
 install_one_line_errors()  # bad input (a damaged policy folder, another task's env) as one line, not a traceback
 lerobot_train_data.install()  # under lerobot-train: load only what the policy reads, decoded once
 if "lerobot.rl.algorithms" in sys.modules:  # under lerobot.rl's learner or actor: --algorithm.type=o2o_td3

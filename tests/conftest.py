@@ -43,6 +43,10 @@ os.environ.update(
 os.environ.pop("HF_HUB_OFFLINE", None)  # offline mode blocks every request, localhost included
 os.environ["NO_PROXY"] = ",".join(filter(None, [os.environ.get("NO_PROXY"), "127.0.0.1", "localhost"]))
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering for the env tests
+# Two pytest workers share two cores: a second torch thread in a process only spin-waits on the other
+# worker's process (lerobot_o2o/utils/threads.py). Subprocesses (lerobot-eval, lerobot-train, the learner)
+# inherit it; the trainer still picks its own count (torch_threads).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 @pytest.fixture(scope="session")

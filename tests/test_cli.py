@@ -55,3 +55,31 @@ def test_progress_in_a_log_file_is_a_few_plain_lines_and_live_on_a_terminal():
     for _ in progress(range(3), desc="online", file=live, mininterval=0):
         pass
     assert live.getvalue().count("\r") >= 3  # redrawn in place
+
+
+def test_the_indexed_field_help_equals_draccus_own_for_every_field_a_parse_looks_up(monkeypatch):
+    # every (class, field) that parsing lerobot-o2o-train's config and lerobot-eval's asks draccus for:
+    # this package's configs, LeRobot's policies and envs, and their bases
+    import draccus
+    from draccus.wrappers import docstring
+    from lerobot.configs.eval import EvalPipelineConfig
+
+    import lerobot_policy_o2o  # noqa: F401  (registers the configs; installs the indexed lookup)
+    from lerobot_o2o.rl.config import TrainConfig
+    from lerobot_o2o.utils import field_help
+
+    asked = []
+
+    def recording(cls, name):
+        asked.append((cls, name))
+        return field_help.DRACCUS_LOOKUP(cls, name)
+
+    monkeypatch.setattr(docstring, "get_attribute_docstring", recording)
+    draccus.parse(TrainConfig, args=[])
+    draccus.parse(EvalPipelineConfig, args=["--env.type=o2o_fetch", "--policy.type=o2o_td3"])
+    assert len({cls for cls, _ in asked}) > 20 and len(asked) > 500  # LeRobot's policies among them
+    for cls, name in set(asked):
+        assert field_help.get_attribute_docstring(cls, name) == field_help.DRACCUS_LOOKUP(cls, name), (
+            cls,
+            name,
+        )

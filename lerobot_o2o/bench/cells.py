@@ -150,6 +150,7 @@ def _run_locked(
     import draccus
 
     from lerobot_o2o.rl.trainer import TrainConfig, train
+    from lerobot_o2o.utils import field_help
 
     config = compose(task, method, obs)
     if online_steps is not None:
@@ -168,6 +169,7 @@ def _run_locked(
     write_json(config_path, config)
     flags = ["--extend=true"] if extend else ["--resume=true"] if resume else []
     args = [f"--config_path={config_path}", *flags, *(extra_args or [])]
+    field_help.install()
     cfg = draccus.parse(TrainConfig, args=args)
     log.info(
         "cell %s/%s/seed%d (%s) -> %s%s", task, cell, seed, obs, run_dir, " (resuming)" if resume else ""

@@ -1,6 +1,11 @@
-"""A spawned child process and its pipe, shared by the env process (``rl/collector.py``) and the eval
-process (``rl/eval_process.py``): ``spawn``, because MuJoCo's EGL context does not survive a fork; a child
-that dies turns into one error that says what to do, not a bare ``EOFError``."""
+"""A child process and its pipe, shared by the env process (``rl/collector.py``) and the eval process
+(``rl/eval_process.py``); a child that dies turns into one error that says what to do, not a bare
+``EOFError``.
+
+Children start from ``forkserver``: MuJoCo's EGL context does not survive a fork, so a child may not be
+forked from the trainer (which renders), but the fork server never renders. It imports the children's
+modules once (torch, LeRobot, MuJoCo: ~4 s of CPU), and each child is forked from it, where ``spawn``
+paid those imports again in every child. Like ``spawn``, each child still imports the main script."""
 
 from __future__ import annotations
 
@@ -8,13 +13,29 @@ import multiprocessing as mp
 from collections.abc import Callable
 from typing import Any
 
+# What every child imports: loaded once, in the fork server, before its first child.
+PRELOAD = [
+    "lerobot_o2o.rl.collector",
+    "lerobot_o2o.rl.eval_process",
+    "lerobot_o2o.policies.o2o_td3.modeling_o2o_td3",
+    "lerobot_o2o.policies.ferm_sac.modeling_ferm_sac",
+]
+
+
+def context() -> mp.context.BaseContext:
+    """The fork server's context, its preload set before it starts (the server starts with the first child
+    and serves every later one of this process)."""
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)
+    return ctx
+
 
 class ChildProcess:
-    """``target(conn, *args)`` in a spawned daemon process; ``what`` names it in errors (``"the env
+    """``target(conn, *args)`` in a daemon child process; ``what`` names it in errors (``"the env
     process"``) and ``opt_out`` is the flag that keeps its work in the trainer's process."""
 
     def __init__(self, target: Callable[..., None], args: tuple, name: str, what: str, opt_out: str):
-        ctx = mp.get_context("spawn")
+        ctx = context()
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(target=target, args=(child, *args), daemon=True, name=name)
         self._process.start()
@@ -23,15 +44,19 @@ class ChildProcess:
 
     def send(self, message: Any, doing: str) -> None:
         try:
-            self._conn.send(message)
+            return self._conn.send(message)
         except ConnectionError:  # (broken pipe, or reset by a child that died meanwhile)
-            raise self.exited(doing) from None
+            pass
+        # raised outside the handler: the pipe error's traceback holds the pickled message's buffer, which
+        # CPython reports as a SystemError when the two are freed in the wrong order
+        raise self.exited(doing)
 
     def recv(self, doing: str) -> Any:
         try:
             return self._conn.recv()
         except (EOFError, ConnectionError):  # (a reset, when the child died after our last send)
-            raise self.exited(doing) from None
+            pass
+        raise self.exited(doing)
 
     def poll(self) -> bool:
         return self._conn.poll()
@@ -42,7 +67,7 @@ class ChildProcess:
         self._process.join(timeout=30)
         return RuntimeError(
             f"{self._what} exited {doing} (exit code {self._process.exitcode}; its traceback is above). A "
-            "spawned process re-imports the main script: run training from a file or a console script (not "
+            "child process re-imports the main script: run training from a file or a console script (not "
             f"stdin), or pass {self._opt_out}"
         )
 

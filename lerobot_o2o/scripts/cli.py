@@ -12,6 +12,7 @@ from draccus.help_formatter import SimpleHelpFormatter
 from draccus.utils import ParsingError
 
 from lerobot_o2o.errors import O2OError
+from lerobot_o2o.utils import field_help
 
 # Errors that mean "bad input": shown as one line naming the problem and the fix, exit status 2. Any other
 # exception is a bug and keeps its traceback.
@@ -23,6 +24,7 @@ def run_cli[T](
 ):
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("httpx").setLevel(logging.WARNING)  # else one INFO line per Hub HTTP request
+    field_help.install()
     try:
         cfg = ArgumentParser(config_class, formatter_class=_HelpFormatter, prog=prog).parse_args(args)
         return run(cfg)
