@@ -11,14 +11,35 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"])
 
 
+ENTRY_POINTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+
+
 @pytest.mark.parametrize("script", SCRIPTS)
+def test_help_of_every_console_script(script, capsys):
+    # the installed command exists; its entry point, called as the command calls it, prints the help
+    import importlib
+
+    assert (Path(sys.executable).parent / script).is_file()
+    module, function = ENTRY_POINTS[script].split(":")
+    with pytest.raises(SystemExit) as exit_info:
+        getattr(importlib.import_module(module), function)(["--help"])
+    out = capsys.readouterr().out
+    assert exit_info.value.code == 0 and out.startswith("usage:") and "--" in out
+
+
 @pytest.mark.slow
-def test_help_of_every_console_script(script):
-    exe = Path(sys.executable).parent / script
-    proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=300)
+def test_a_console_script_runs_as_installed_without_import_notices():
+    # one command in a process of its own (the others' entry points are called in this one, above): it
+    # imports the envs, whose gymnasium-robotics import notice is silenced
+    proc = subprocess.run(
+        [str(Path(sys.executable).parent / "lerobot-o2o-record"), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.startswith("usage:") and "--" in proc.stdout
-    assert "Adroit" not in proc.stderr  # gymnasium-robotics' import notice is silenced
+    assert "Adroit" not in proc.stderr
 
 
 def test_quickstart_never_replaces_an_existing_output_dir_without_overwrite(tmp_path, capsys):
@@ -57,6 +78,7 @@ def test_progress_in_a_log_file_is_a_few_plain_lines_and_live_on_a_terminal():
     assert live.getvalue().count("\r") >= 3  # redrawn in place
 
 
+@pytest.mark.slow
 def test_the_indexed_field_help_equals_draccus_own_for_every_field_a_parse_looks_up(monkeypatch):
     # every (class, field) that parsing lerobot-o2o-train's config and lerobot-eval's asks draccus for:
     # this package's configs, LeRobot's policies and envs, and their bases

@@ -116,7 +116,7 @@ def test_resume_with_a_changed_config_is_refused(tmp_path):
     assert json.loads((tmp_path / "run" / "train_config.json").read_text())["batch_size"] == 32  # kept
 
 
-def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_renderer(
+def test_torch_threads_auto_follows_omp_num_threads_else_the_idle_cores_from_state_and_one_from_pixels(
     smoke_run, tmp_path, monkeypatch
 ):
     import os
@@ -128,6 +128,7 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
     assert 1 <= summary["torch_threads"] <= len(os.sched_getaffinity(0))  # the smoke run: torch_threads 0
     assert 0.0 < threads._own_load() <= len(os.sched_getaffinity(0)) + 0.5  # this test run has been busy
     state = small_config(tmp_path / "state")
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)  # (the suite sets it: tests/conftest.py)
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     # (load average, this process's own load, other processes' busy cores now) -> threads on 2 cores:
     # only the other processes' load counts, and the lower of the average and the instant
@@ -152,6 +153,12 @@ def test_torch_threads_auto_uses_the_idle_cores_from_state_and_one_beside_the_re
     assert torch_threads(pixels) == 1
     pixels.torch_threads = 3
     assert torch_threads(pixels) == 3
+    # a thread count the user set in OMP_NUM_THREADS is what auto takes (as torch's own default does)
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    pixels.torch_threads = 0
+    assert torch_threads(state) == torch_threads(pixels) == 2
+    monkeypatch.setenv("OMP_NUM_THREADS", "two")  # not a count: ignored
+    assert torch_threads(pixels) == 1
 
 
 @pytest.mark.slow

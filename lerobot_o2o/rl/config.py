@@ -11,7 +11,7 @@ from lerobot.configs import PreTrainedConfig
 
 from lerobot_o2o.envs.cameras import DEFAULT_RIG, check_rig
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
-from lerobot_o2o.utils.threads import idle_cores
+from lerobot_o2o.utils.threads import idle_cores, threads_asked
 
 
 @dataclass
@@ -83,7 +83,7 @@ class TrainConfig:
     # A run directory or its checkpoint/ folder; copy it first if that run is still writing checkpoints.
     branch_from: str | None = None
     log_every: int = 500  # updates between training-metric log lines
-    # torch intra-op threads; 0 = auto: from true state one per core that other processes leave idle (the
+    # torch intra-op threads; 0 = auto: OMP_NUM_THREADS where it is set, else from true state one per core that other processes leave idle (the
     # lower of the last minute's load average and the last quarter second's busy cores; alone on 2 cores a
     # short PickAndPlace run took 68 s on 2 threads, 88 s on 1; beside a CURL pretrain and a pixel run,
     # 2 threads made 1.3-1.8 offline updates/s against 36 on 1), 1 from pixels, where the
@@ -125,11 +125,12 @@ class TrainConfig:
 
 
 def torch_threads(cfg: TrainConfig) -> int:
-    """``cfg.torch_threads``, or for 0 (auto) 1 from pixels, where the renderer shares the cores, and from
-    true state one per core that other processes leave idle (``utils/threads.py``)."""
+    """``cfg.torch_threads``, or for 0 (auto) ``OMP_NUM_THREADS`` where it is set, else 1 from pixels, where
+    the renderer shares the cores, and from true state one per core that other processes leave idle
+    (``utils/threads.py``)."""
     if cfg.torch_threads:
         return cfg.torch_threads
-    return 1 if cfg.policy.encoder_path else idle_cores()
+    return threads_asked() or (1 if cfg.policy.encoder_path else idle_cores())
 
 
 def resolved_config(cfg: TrainConfig) -> dict[str, Any]:

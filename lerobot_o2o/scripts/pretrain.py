@@ -42,8 +42,8 @@ class PretrainConfig:
     overwrite: bool = False  # replace an existing --output_dir (atomically, once the new one is complete)
     log_every: int = 100  # log loss and contrastive accuracy (averaged over the window) every N updates
     device: str = "cpu"  # cpu | cuda | auto (cuda when available)
-    # torch intra-op threads; 0 = auto: one per core other processes leave idle (utils/threads.py: two
-    # threads beside two busy processes ran 8x slower than one)
+    # torch intra-op threads; 0 = auto: OMP_NUM_THREADS where set, else one per core other processes leave
+    # idle (utils/threads.py: two threads beside two busy processes ran 8x slower than one)
     torch_threads: int = 0
     push_to_hub: bool = False  # upload the output folder to the Hub model repo --repo_id once written
     repo_id: str | None = None  # "<ns>/<name>" model repo for --push_to_hub
@@ -83,9 +83,9 @@ def run(cfg: PretrainConfig) -> Path:
 def _run(cfg: PretrainConfig) -> Path:
     import torch
 
-    from lerobot_o2o.utils.threads import idle_cores
+    from lerobot_o2o.utils.threads import idle_cores, threads_asked
 
-    torch.set_num_threads(cfg.torch_threads or idle_cores())
+    torch.set_num_threads(cfg.torch_threads or threads_asked() or idle_cores())
 
     from lerobot_o2o.data.load import check_dataset_values, dataset_camera_rig, open_dataset
     from lerobot_o2o.encoders.dataset import load_frames

@@ -12,7 +12,7 @@ Writes ``eval.csv`` / ``eval.jsonl`` (success and schedule values per evaluation
 
 from __future__ import annotations
 
-from lerobot_o2o.rl.trainer import TrainConfig
+from lerobot_o2o.rl.config import TrainConfig
 from lerobot_o2o.scripts.cli import run_cli
 
 

@@ -14,6 +14,13 @@ import time
 from pathlib import Path
 
 
+def threads_asked() -> int | None:
+    """The thread count ``OMP_NUM_THREADS`` asks for (a positive integer), as torch's own default reads it;
+    None where it is unset or not one."""
+    value = os.environ.get("OMP_NUM_THREADS", "").strip()
+    return int(value) if value.isdigit() and int(value) > 0 else None
+
+
 def idle_cores() -> int:
     """Usable cores less other processes' load, at least 1. Their load is the lower of the last minute's
     average and the last quarter second's busy cores: the average alone still counts a job that just ended
