@@ -4,8 +4,9 @@
 
 Children start from ``forkserver``: MuJoCo's EGL context does not survive a fork, so a child may not be
 forked from the trainer (which renders), but the fork server never renders. It imports the children's
-modules once (torch, LeRobot, MuJoCo: ~4 s of CPU), and each child is forked from it, where ``spawn``
-paid those imports again in every child. Like ``spawn``, each child still imports the main script."""
+modules once (torch, LeRobot, MuJoCo), and each child is forked from it, where ``spawn`` paid those
+imports again in every child: an eval process's start and first Reach episode took 22 s spawned and
+1.7 s forked from the second child on, beside two RL runs. Like ``spawn``, each child still imports the main script."""
 
 from __future__ import annotations
 

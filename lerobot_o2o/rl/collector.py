@@ -100,10 +100,11 @@ def _serve(conn, make_env: Callable[[], Any], num_eval_envs: int) -> None:
 
 
 class EnvProcess:
-    """The training env in a child process (started from a fork server: MuJoCo's EGL context does not survive a
-    fork), with ``num_eval_envs`` evaluation envs beside it (:meth:`eval_envs`): idle while the trainer
-    evaluates, the process renders those episodes while the trainer's own envs render the rest.
-    ``make_env`` must pickle (e.g. a ``functools.partial`` of a module-level function)."""
+    """The training env in a child process (forked from a fork server that never renders: MuJoCo's EGL
+    context does not survive a fork), with ``num_eval_envs`` evaluation envs beside it
+    (:meth:`eval_envs`): idle while the trainer evaluates, the process renders those episodes while the
+    trainer's own envs render the rest. ``make_env`` must pickle (e.g. a ``functools.partial`` of a
+    module-level function)."""
 
     def __init__(self, make_env: Callable[[], Any], num_eval_envs: int = 0):
         self._child = ChildProcess(

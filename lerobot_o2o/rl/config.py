@@ -83,12 +83,8 @@ class TrainConfig:
     # A run directory or its checkpoint/ folder; copy it first if that run is still writing checkpoints.
     branch_from: str | None = None
     log_every: int = 500  # updates between training-metric log lines
-    # torch intra-op threads; 0 = auto: OMP_NUM_THREADS where it is set, else from true state one per core that other processes leave idle (the
-    # lower of the last minute's load average and the last quarter second's busy cores; alone on 2 cores a
-    # short PickAndPlace run took 68 s on 2 threads, 88 s on 1; beside a CURL pretrain and a pixel run,
-    # 2 threads made 1.3-1.8 offline updates/s against 36 on 1), 1 from pixels, where the
-    # renderer shares the cores (beside one other CPU-bound process an update took 19.0 ms on 2 threads vs
-    # 8.4 ms on 1; experiments/torch_threads.py). Pass 1 when runs start together on shared cores.
+    # torch intra-op threads; 0 = auto: OMP_NUM_THREADS where it is set, else one per core other processes
+    # leave idle from true state and 1 from pixels (utils/threads.py); pass 1 beside other runs.
     torch_threads: int = 0
     # Step the online env in its own process, overlapped with the updates (rl/collector.py). None = auto:
     # on from pixels, where render+physics (~10 ms a step) costs about an update; off from true state (~1 ms).

@@ -65,10 +65,10 @@ def _serve(conn, make_env: Callable[[], Any], num_envs: int, policy_config, data
 
 
 class EvalProcess:
-    """A child process (from a fork server: MuJoCo's EGL context does not survive a fork) with ``num_envs`` envs from
-    ``make_env`` (must pickle) and a policy of ``policy_config``'s type; one evaluation runs at a time.
-    ``policy_config`` must already carry everything that builds the networks without files (a pixel
-    policy's ``encoder_config``: the weights come with each request)."""
+    """A child process (forked from a fork server that never renders: MuJoCo's EGL context does not survive
+    a fork) with ``num_envs`` envs from ``make_env`` (must pickle) and a policy of ``policy_config``'s
+    type; one evaluation runs at a time. ``policy_config`` must already carry everything that builds the
+    networks without files (a pixel policy's ``encoder_config``: the weights come with each request)."""
 
     def __init__(self, make_env: Callable[[], Any], num_envs: int, policy_config, dataset_stats):
         self._child = ChildProcess(

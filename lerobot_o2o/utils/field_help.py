@@ -5,7 +5,7 @@ builds an argument for every field of every registered config, LeRobot's ~20 pol
 fields), and draccus 0.11 finds each field's comment by scanning its class's source lines with a regex,
 once per field: fields x lines matches, ~2 s of a parse's CPU here. :func:`install` replaces that lookup by
 the same search on an index of each class's field lines, built once per class and kept for the process; the
-help texts are the same (``tests/test_cli.py`` compares every field of the registered configs). Installed by
+help texts are the same (``tests/test_cli.py`` compares every lookup of two real parses). Installed by
 the console scripts, by the LeRobot plugin (``lerobot_policy_o2o``) before LeRobot's commands parse, and
 by the benchmark's cell runner.
 """
