@@ -45,7 +45,7 @@ os.environ["NO_PROXY"] = ",".join(filter(None, [os.environ.get("NO_PROXY"), "127
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering for the env tests
 # Two pytest workers share two cores: a second torch thread in a process only spin-waits on the other
 # worker's process (lerobot_o2o/utils/threads.py). Subprocesses (lerobot-eval, lerobot-train, the learner)
-# inherit it; the trainer still picks its own count (torch_threads).
+# inherit it, and the trainer's torch_threads 0 (auto) takes it; a test that sets torch_threads keeps its own.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
