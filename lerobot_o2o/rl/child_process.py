@@ -5,8 +5,7 @@
 Children start from ``forkserver``: MuJoCo's EGL context does not survive a fork, so a child may not be
 forked from the trainer (which renders), but the fork server never renders. It imports the children's
 modules once (torch, LeRobot, MuJoCo), and each child is forked from it, where ``spawn`` paid those
-imports again in every child: an eval process's start and first Reach episode took 22 s spawned and
-1.7 s forked from the second child on, beside two RL runs. Like ``spawn``, each child still imports the main script."""
+imports again in every child (``experiments/startup_costs.py`` times both). Like ``spawn``, each child still imports the main script."""
 
 from __future__ import annotations
 
