@@ -25,8 +25,7 @@ def lerobot_train_model(tmp_path_factory) -> Path:
         "--dataset.repo_id=lerobot_o2o/reach_expert",
         f"--dataset.root={REACH}",
         "--steps=3",
-        "--batch_size=8",
-        "--num_workers=0",
+        "--batch_size=8",  # LeRobot's default 4 loader workers: the plugin loads in process instead
         "--save_freq=3",
         "--policy.push_to_hub=false",
         "--policy.device=cpu",
@@ -34,6 +33,7 @@ def lerobot_train_model(tmp_path_factory) -> Path:
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "frames are held in memory, so they load in the training process" in proc.stdout + proc.stderr
     return out / "checkpoints" / "000003" / "pretrained_model"
 
 
@@ -43,6 +43,8 @@ def test_lerobot_train_runs_the_offline_phase_without_a_discovery_flag(lerobot_t
     assert int(loaded.num_updates) == 3  # update() ran after every optimizer step
     # a state policy's inputs are the states: lerobot-train loaded no camera column for it
     assert list(loaded.config.input_features) == ["observation.state", "observation.environment_state"]
+    # the in-memory frames loaded in the training process, and the saved config says so
+    assert json.loads((lerobot_train_model / "train_config.json").read_text())["num_workers"] == 0
 
 
 @pytest.mark.slow

@@ -118,3 +118,26 @@ def test_a_frozen_pixel_policy_gets_each_frames_crop_features_made_once_and_trai
     assert b.valid.tolist() == [True, True, False]
     loss, _ = policy.forward(batch)
     assert torch.isfinite(loss)
+
+
+def test_lerobot_trains_loader_gets_a_batch_made_at_once_equal_to_collated_samples(lerobot_dataset):
+    from lerobot.utils.collate import lerobot_collate_fn
+    from torch.utils.data import default_collate
+
+    frames = PolicyFrames(lerobot_dataset, [CAMERAS[0], *STATE])
+
+    def assert_same(batch, order):
+        expected = default_collate([frames[i] for i in order])
+        assert set(batch) == set(expected)
+        for key, value in expected.items():
+            assert value == batch[key] if key == "task" else torch.equal(value, batch[key]), key
+
+    indices = [49, 3, 450, 50, 7]
+    rows = frames.__getitems__(indices)
+    batch = default_collate(rows)
+    assert batch["action"] is rows[0].batch["action"]  # returned as made, not restacked
+    assert_same(batch, indices)
+    assert_same(default_collate(rows[1:] + rows[:1]), indices[1:] + indices[:1])  # reordered: per key
+    assert_same(lerobot_collate_fn(rows), indices)  # LeRobot's collate for datasets with language columns
+    # through a DataLoader as lerobot-train builds it (its fetcher calls __getitems__)
+    assert_same(next(iter(torch.utils.data.DataLoader(frames, batch_size=5, sampler=indices))), indices)

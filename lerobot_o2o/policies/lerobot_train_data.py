@@ -15,11 +15,14 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import logging
 import sys
+from collections.abc import Mapping
 from typing import Any
 
 import torch
 from torch.utils.data import Dataset
+from torch.utils.data._utils.collate import collate, default_collate_fn_map
 
 from lerobot_o2o.errors import ConfigError
 
@@ -119,22 +122,60 @@ class PolicyFrames(Dataset):
         return len(self.columns["index"])
 
     def __getitem__(self, idx: int) -> dict[str, Any]:
-        item: dict[str, Any] = {k: self.columns[k][idx] for k in FRAME_COLUMNS if k in self.columns}
+        return dict(self.__getitems__([idx])[0])
+
+    def __getitems__(self, indices: list[int]) -> list[Row]:
+        """The samples at ``indices``, made as one batch (a few tensor reads, not a few per sample): the loader's
+        collate gets them as rows of that batch, which ``default_collate`` returns without restacking."""
+        idx = torch.as_tensor(indices, dtype=torch.long)
+        successor = self.next_row[idx]
+        batch: dict[str, Any] = {k: self.columns[k][idx] for k in FRAME_COLUMNS if k in self.columns}
         for key in self.keys:
             if key in self.images:  # ToTensor's x / 255 of the stored uint8 frames
-                rows = torch.stack([self.columns[key][idx], self.columns[key][self.next_row[idx]]])
-                item[key] = rows.float().div(255)
+                rows = torch.stack([self.columns[key][idx], self.columns[key][successor]], 1)
+                batch[key] = rows.float().div(255)
             else:
-                item[key] = self.pairs[key][idx]
-            item[f"{key}_is_pad"] = self.is_pad[idx]
+                batch[key] = self.pairs[key][idx]
+            batch[f"{key}_is_pad"] = self.is_pad[idx]
         if self.features is not None:  # o_t's and o_t+1's crops drawn independently, as fresh crops would be
-            crop = torch.randint(NUM_CROPS, (2,))
-            item[FEATURES] = torch.stack(
-                [self.features[idx, crop[0]], self.features[self.next_row[idx], crop[1]]]
+            crop = torch.randint(NUM_CROPS, (len(idx), 2))
+            batch[FEATURES] = torch.stack(
+                [self.features[idx, crop[:, 0]], self.features[successor, crop[:, 1]]], 1
             )
-            item[f"{FEATURES}_is_pad"] = self.is_pad[idx]
-        item["task"] = self.tasks[idx]
-        return item
+            batch[f"{FEATURES}_is_pad"] = self.is_pad[idx]
+        batch["task"] = [self.tasks[i] for i in indices]
+        return [Row(batch, i) for i in range(len(indices))]
+
+
+class Row(Mapping):
+    """Sample ``i`` of a batch :meth:`PolicyFrames.__getitems__` made: any collate reads it as LeRobot's item."""
+
+    __slots__ = ("batch", "i")
+
+    def __init__(self, batch: dict[str, Any], i: int):
+        self.batch, self.i = batch, i
+
+    def __getitem__(self, key: str) -> Any:
+        return self.batch[key][self.i]
+
+    def __iter__(self):
+        return iter(self.batch)
+
+    def __len__(self) -> int:
+        return len(self.batch)
+
+
+def collate_rows(rows: list[Row], *, collate_fn_map: dict | None = None) -> dict[str, Any]:
+    """``default_collate`` of rows: their batch as made, when they are that whole batch in order; else each
+    key collated from the rows, as for any sample."""
+    batch = rows[0].batch
+    if len(rows) == len(batch["task"]) and all(r.batch is batch and r.i == i for i, r in enumerate(rows)):
+        return dict(batch)
+    return {key: collate([r[key] for r in rows], collate_fn_map=collate_fn_map) for key in batch}
+
+
+# torch's documented extension of default_collate (lerobot-train's collate for datasets without language)
+default_collate_fn_map[Row] = collate_rows
 
 
 def crop_features(encoder: Any, frames: dict[str, torch.Tensor], generator: torch.Generator) -> torch.Tensor:
@@ -190,7 +231,18 @@ def install() -> None:
     @functools.wraps(make)
     def make_train_eval_datasets(cfg, *args, **kwargs):
         dataset, eval_dataset = make(cfg, *args, **kwargs)
-        return for_policy(dataset, cfg.trainable_config), eval_dataset
+        dataset = for_policy(dataset, cfg.trainable_config)
+        if eval_dataset is not None:
+            eval_dataset = for_policy(eval_dataset, cfg.trainable_config)
+        if isinstance(dataset, PolicyFrames) and cfg.num_workers > 0:
+            # a batch is a few reads of memory (1 ms for 256 Reach samples); a worker's round trip costs 14 ms,
+            # more at each epoch's start, and each worker would hold a copy of the decoded frames
+            logging.info(
+                f"lerobot_o2o: the {cfg.trainable_config.type} policy's frames are held in memory, so they load in "
+                f"the training process (num_workers 0 in place of {cfg.num_workers})"
+            )
+            cfg.num_workers = 0
+        return dataset, eval_dataset
 
     make_train_eval_datasets.for_o2o_policies = True
     module.make_train_eval_datasets = make_train_eval_datasets
