@@ -6,8 +6,9 @@ pairs decoded 1,536 camera frames it never reads, and a pixel policy's decoded t
 epoch. LeRobot has no hook for a policy to name the columns it reads, so :func:`install` (run when LeRobot
 discovers the plugin) wraps ``lerobot_train``'s dataset factory: for an ``o2o_td3`` / ``ferm_sac`` policy the
 training set is :class:`PolicyFrames`, LeRobot's samples (same layout, equal values) of the columns the policy
-reads, held in memory after one decode; its metadata lists only those observations, so the trained policy's
-input features are what it reads. Drop this once LeRobot lets a policy name its features.
+reads, held in memory after one decode, a batch made at once and loaded in the training process (``num_workers``
+0); its metadata lists only those observations, so the trained policy's input features are what it reads.
+Drop this once LeRobot lets a policy name its features.
 """
 
 from __future__ import annotations
