@@ -73,7 +73,7 @@ def main() -> None:
         featurizer = Featurizer(policy, pre, 1, 0)
         cameras = policy.config.camera_keys
         size = policy.config.input_features[cameras[0]].shape[-1] if cameras else None
-        env = make_policy_env(args.task, policy.config, size)  # pixels and robot state only, as deployed
+        env = make_policy_env(args.task, policy.config, size)  # what the policy reads, as deployed
         start = time.perf_counter()
 
         def act(obs, f=featurizer):

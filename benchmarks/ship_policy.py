@@ -35,8 +35,9 @@ def main() -> None:
     from lerobot.policies.factory import make_pre_post_processors as load_processors
 
     import lerobot_policy_o2o  # noqa: F401
+    from lerobot_o2o.envs.configs import lerobot_env_args
     from lerobot_o2o.policies import policy_class
-    from lerobot_o2o.rl.evaluate import evaluate, lerobot_env_args, make_policy_env, run_lerobot_eval
+    from lerobot_o2o.rl.evaluate import evaluate, make_policy_env, run_lerobot_eval
     from lerobot_o2o.rl.observations import Featurizer
     from lerobot_o2o.utils.io import partial_path, replace_dir, write_json
 
@@ -51,11 +52,13 @@ def main() -> None:
     cameras = policy.config.camera_keys
     size = policy.config.input_features[cameras[0]].shape[-1] if cameras else None
     envs = [make_policy_env(task, policy.config, size) for _ in range(min(args.episodes, 20))]
-    result = evaluate(
-        envs, lambda obs: featurizer.act(featurizer.lerobot_batch(obs)), args.episodes, eval_seed
-    )
-    for env in envs:
-        env.close()
+    try:
+        result = evaluate(
+            envs, lambda obs: featurizer.act(featurizer.lerobot_batch(obs)), args.episodes, eval_seed
+        )
+    finally:  # renderers closed while EGL is still loaded
+        for env in envs:
+            env.close()
     obs_flags = lerobot_env_args(json.loads((policy_dir / "config.json").read_text()))
     with tempfile.TemporaryDirectory() as tmp:
         lerobot = run_lerobot_eval(policy_dir, task, Path(tmp), args.lerobot_episodes, eval_seed, obs_flags)

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_o2o.rl.evaluate import lerobot_env_args, run_lerobot_eval
+from lerobot_o2o.envs.configs import lerobot_env_args
+from lerobot_o2o.rl.evaluate import run_lerobot_eval
 
 MODELS = sorted(p for p in (Path(__file__).resolve().parents[1] / "models").glob("*/") if p.is_dir())
 TASKS = ("reach", "push", "pick_and_place")
@@ -67,7 +68,11 @@ def test_a_shipped_policy_was_trained_with_the_shipped_recipe_and_its_card_says_
     assert trained["updates_per_step"] == utd
     card = (model / "README.md").read_text()
     assert "(IBRL)" in card
-    assert ("hindsight goals (HER)" in card) != pixels  # HER needs the goal as a vector
+    command = bool(trained["policy"].get("goal_vector"))  # else, from pixels, the goal is seen by the cameras
+    assert ("hindsight goals (HER)" in card) == (not pixels or command)  # HER needs the goal as a vector
+    assert ("as a command vector" in card) == command and ("only through the cameras" in card) == (
+        pixels and not command
+    )
     assert (f"online env steps ({utd} updates each)" in card) == (utd > 1)
 
 

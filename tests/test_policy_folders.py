@@ -81,6 +81,15 @@ def test_an_env_of_another_task_or_image_size_is_named_when_acting():
     obs = {k: torch.zeros(1, 3, 64, 64) for k in pixels.config.camera_keys}
     obs["observation.state"] = torch.zeros(1, 10)
     assert np.isfinite(pixels.select_action(obs).numpy()).all()  # its own inputs act
+    # the goal as a command: an env without the goal columns is named with the flags that give them
+    command = O2OTD3Policy.from_pretrained(MODELS / "pick_and_place_pixels")
+    obs = {k: torch.zeros(1, 3, 64, 64) for k in command.config.camera_keys}
+    obs["observation.state"] = torch.zeros(1, 10)
+    with pytest.raises(
+        ConfigError,
+        match=r"no observation.environment_state, which this policy reads .*--env\.obs_type=pixels_agent_pos_env_state",
+    ):
+        command.select_action(obs)
 
 
 @pytest.mark.slow

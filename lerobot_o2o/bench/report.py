@@ -229,24 +229,28 @@ def handover_lines(cells: list[Cell]) -> list[str]:
 
 
 # The shipped recipe (configs/recipes/<task>_state.json), the label-free pixel recipe
-# (configs/recipes/reach_pixels.json) and the paper's method, for the README's headline.
+# (configs/recipes/reach_pixels.json), the goal-as-command pixel recipe (configs/recipes/pick_and_place_pixels.json)
+# and the paper's method, for the README's headline.
 RECIPE = "o2o_demo_rl"
 PIXEL_RECIPE = "o2o_demo_rl_frozen_64px_hindsight_utd2"
 PIXEL_RECIPE_FIRST = (
     "o2o_demo_rl_frozen_64px_hindsight"  # (1 update per env step; on PickAndPlace only it ran)
 )
+GOAL_COMMAND_RECIPE = "o2o_demo_rl_goal_vector_64px"
 # each entry: the methods to show, the first one that has a cell on the task
 HEADLINE = (
     ((RECIPE,), "state"),
     ((PIXEL_RECIPE, PIXEL_RECIPE_FIRST), "pixels"),
+    ((GOAL_COMMAND_RECIPE,), "pixels"),
     (("o2o",), "state"),
     (("o2o",), "pixels"),
 )
 
 
 def headline_markdown(cells: list[Cell]) -> str:
-    """The README's table: per task, the shipped recipes (state; Reach: pixels) and the paper's method (state
-    and pixels) beside the paper's own numbers: seeds, end of offline, steps to 90%, final success."""
+    """The README's table: per task, the shipped recipes (state; pixels: the goal seen by the cameras, and the
+    goal as a command) and the paper's method (state and pixels) beside the paper's own numbers: seeds, end of
+    offline, steps to 90%, final success."""
     lines = [
         "| task | method | obs | seeds | end of offline | steps to 90% | final success | budget |",
         "|---|---|---|---|---|---|---|---|",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
@@ -76,3 +77,22 @@ class O2OFetchEnvConfig(EnvConfig):
             "render_mode": self.render_mode,
             "max_episode_steps": self.episode_length,
         }
+
+
+def lerobot_env_args(policy: dict[str, Any]) -> tuple[str, ...]:
+    """The ``lerobot-eval`` env flags that give a saved policy (its ``config.json``, or the ``policy`` of its
+    run's ``train_config.json``) the inputs it was trained on: state observations, or its cameras at its
+    frame size on the rig its encoder was pretrained on (and the goal columns for ``goal_vector``)."""
+    if not policy.get("encoder_path"):
+        return ("--env.obs_type=state",)
+    prefix = "observation.images."
+    images = {k.removeprefix(prefix): f for k, f in policy["input_features"].items() if k.startswith(prefix)}
+    size = next(iter(images.values()))["shape"][-1]
+    rig = (policy.get("encoder_config") or {}).get("camera_rig") or DEFAULT_RIG
+    obs_type = "pixels_agent_pos_env_state" if policy.get("goal_vector") else "pixels_agent_pos"
+    return (
+        f"--env.obs_type={obs_type}",
+        f"--env.cameras=[{','.join(images)}]",
+        f"--env.image_size={size}",
+        f"--env.camera_rig={rig}",
+    )

@@ -8,6 +8,7 @@ traceback, under ``lerobot-eval`` too. These checks name the file, or the input,
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -67,9 +68,12 @@ def check_observation(config, batch: dict[str, Tensor], keys: list[str]) -> None
     for key in keys:
         expected = tuple(config.input_features[key].shape)
         if key not in batch:
+            from lerobot_o2o.envs.configs import lerobot_env_args
+
+            flags = " ".join(lerobot_env_args(dataclasses.asdict(config)))
             raise ConfigError(
                 f"the observation has no {key}, which this policy reads (it has {sorted(batch)}): evaluate it "
-                "in an env that gives it (from pixels: --env.obs_type=pixels_agent_pos)"
+                f"in an env that gives it ({flags})"
             )
         found = tuple(batch[key].shape[-len(expected) :])
         if found == expected:

@@ -18,20 +18,23 @@ def make_policy_env(
     task: str,
     policy_config,
     image_size: int | None = None,
-    environment_state: bool = False,
+    environment_state: bool | None = None,
     camera_rig: str | None = None,
 ):
     """The task env a policy acts in (its cameras, or state observations), with Fetch's 50-step time limit:
     built directly, the env never truncates by itself (gym.make adds the limit for registered ids), and
     episodes must end like the demos' do. ``environment_state`` adds the true block/goal xyz beside the
-    pixels (for a critic that reads them; the actor never does). ``camera_rig``: None renders the rig the
-    policy's encoder was pretrained on (the default rig when it does not say)."""
+    pixels; None: where the policy reads them (the goal columns of ``goal_vector``, a critic's privileged
+    block). ``camera_rig``: None renders the rig the policy's encoder was pretrained on (the default rig when
+    it does not say)."""
     from gymnasium.wrappers import TimeLimit
 
     from lerobot_o2o.envs import O2OFetchEnv
     from lerobot_o2o.envs.cameras import DEFAULT_RIG
 
     if policy_config.uses_pixels:
+        if environment_state is None:
+            environment_state = policy_config.reads_environment_state
         cameras = [k.removeprefix("observation.images.") for k in policy_config.camera_keys]
         obs_type = "pixels_agent_pos_env_state" if environment_state else "pixels_agent_pos"
         if camera_rig is None:
@@ -43,27 +46,6 @@ def make_policy_env(
     else:
         env = O2OFetchEnv(task, obs_type="state")
     return TimeLimit(env, MAX_EPISODE_STEPS)
-
-
-def lerobot_env_args(policy: dict[str, Any]) -> tuple[str, ...]:
-    """The ``lerobot-eval`` env flags that give a saved policy (its ``config.json``, or the ``policy`` of its
-    run's ``train_config.json``) the inputs it was trained on: state observations, or its cameras at its
-    frame size on the rig its encoder was pretrained on (and the goal columns for ``goal_vector``)."""
-    if not policy.get("encoder_path"):
-        return ("--env.obs_type=state",)
-    from lerobot_o2o.envs.cameras import DEFAULT_RIG
-
-    prefix = "observation.images."
-    images = {k.removeprefix(prefix): f for k, f in policy["input_features"].items() if k.startswith(prefix)}
-    size = next(iter(images.values()))["shape"][-1]
-    rig = (policy.get("encoder_config") or {}).get("camera_rig") or DEFAULT_RIG
-    obs_type = "pixels_agent_pos_env_state" if policy.get("goal_vector") else "pixels_agent_pos"
-    return (
-        f"--env.obs_type={obs_type}",
-        f"--env.cameras=[{','.join(images)}]",
-        f"--env.image_size={size}",
-        f"--env.camera_rig={rig}",
-    )
 
 
 @dataclass

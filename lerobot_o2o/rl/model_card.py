@@ -6,7 +6,7 @@ from __future__ import annotations
 import shlex
 from typing import Any
 
-from lerobot_o2o.rl.evaluate import lerobot_env_args
+from lerobot_o2o.envs.configs import lerobot_env_args
 
 STAGES_HELP = "the share of evaluation episodes that reached each stage at some step; docs/method.md"
 
@@ -58,7 +58,8 @@ def model_card(
         f"then {last.get('env_step', 0)} online env steps"
         + (f" ({utd} updates each)" if (utd := config.get("updates_per_step", 1)) > 1 else "")
         + (f" with {', '.join(techniques)}" if techniques else "")
-        + ".",
+        + ". "
+        + goal_setting(policy),
         "",
         "## Evaluation",
         "",
@@ -99,6 +100,17 @@ def model_card(
         "",
     ]
     return "\n".join(lines)
+
+
+def goal_setting(policy: dict[str, Any]) -> str:
+    """How the policy is given the episode's goal (the two settings of pixel runs; a state has it)."""
+    if not policy.get("encoder_path"):
+        return "The goal is part of its state input."
+    if policy.get("goal_vector"):
+        return "The goal reaches it as a command vector (the xyz a user gives; its views draw no goal)."
+    return (
+        "The goal reaches it only through the cameras (the goal-aware view and the goal drawn in the scene)."
+    )
 
 
 def _origin(entry: dict[str, Any]) -> str:

@@ -61,7 +61,8 @@ def run(cfg: QuickstartConfig) -> None:
             )
         shutil.rmtree(out)
     start = time.perf_counter()
-    from lerobot_o2o.rl.evaluate import lerobot_env_args, run_lerobot_eval
+    from lerobot_o2o.envs.configs import lerobot_env_args
+    from lerobot_o2o.rl.evaluate import run_lerobot_eval
 
     steps = 4 if cfg.pixels else 2
     print(f"[1/{steps}] O2O-TD3 from true state on {cfg.task} ({cfg.state_config})", flush=True)
