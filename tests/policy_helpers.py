@@ -40,6 +40,25 @@ def run_lerobot_eval(policy_path: Path, output_dir: Path, episodes: int, *env_fl
     assert overall["n_episodes"] == episodes
 
 
+def lerobot_eval_in_process(policy_path: Path, task: str, output_dir: Path, episodes: int, seed: int, *flags):
+    """LeRobot's ``lerobot-eval`` (its ``eval_main``, parsing the command's flags) in this process, CPU, one
+    env: the ``overall`` of its eval_info.json. Skips a LeRobot start-up per call (~8 s); the tests of the
+    command itself (a damaged folder, a trained policy) still start it."""
+    import json
+    import sys
+    from unittest import mock
+
+    from lerobot.scripts import lerobot_eval
+
+    import lerobot_policy_o2o  # noqa: F401  (what lerobot-eval's plugin discovery imports)
+
+    argv = [f"--policy.path={policy_path}", "--env.type=o2o_fetch", f"--env.task={task}", *flags]
+    argv += [f"--eval.n_episodes={episodes}", "--eval.batch_size=1", "--policy.device=cpu", f"--seed={seed}"]
+    with mock.patch.object(sys, "argv", ["lerobot-eval", *argv, f"--output_dir={output_dir}"]):
+        lerobot_eval.eval_main()  # its path arguments are read from sys.argv, as the command gives them
+    return json.loads((Path(output_dir) / "eval_info.json").read_text())["overall"]
+
+
 def state_policy(**kwargs):
     """A freshly initialised (seed 0) state-mode O2O-TD3 policy with ``kwargs`` as config fields."""
     from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config

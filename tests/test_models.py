@@ -5,9 +5,9 @@ import json
 from pathlib import Path
 
 import pytest
+from policy_helpers import lerobot_eval_in_process
 
 from lerobot_o2o.envs.configs import lerobot_env_args
-from lerobot_o2o.rl.evaluate import run_lerobot_eval
 
 MODELS = sorted(p for p in (Path(__file__).resolve().parents[1] / "models").glob("*/") if p.is_dir())
 TASKS = ("reach", "push", "pick_and_place")
@@ -30,7 +30,7 @@ def test_a_shipped_policy_runs_in_lerobot_eval_and_succeeds(model, tmp_path):
     assert shipped["trainer_eval"]["success"] >= 0.9 and shipped["trainer_eval"]["episodes"] >= 100
     task = json.loads((model / "train_config.json").read_text())["task"]
     flags = lerobot_env_args(config)
-    overall = run_lerobot_eval(model, task, tmp_path, episodes=3, seed=100_000, extra_args=flags)
+    overall = lerobot_eval_in_process(model, task, tmp_path, 3, 100_000, *flags)
     assert overall["n_episodes"] == 3 and overall["pc_success"] >= 66  # 2 of 3 at least (99% on 100)
 
 
