@@ -120,3 +120,18 @@ def test_the_shipped_encoder_is_the_pixel_recipes_label_free_encoder_and_the_qui
     assert encoder.config.environment_state_weight == 0
     assert json.loads((folder / "provenance.json").read_text())["git_commit"]
     assert (ROOT / cfg.state_config).is_file()
+
+
+def test_the_model_card_says_how_the_goal_reaches_the_policy():
+    from lerobot_o2o.rl.model_card import goal_setting
+
+    views = {f"observation.images.{c}": {} for c in ("global", "wrist")}
+    assert "state input" in goal_setting({"encoder_path": None})
+    assert "command vector" in goal_setting(
+        {"encoder_path": "e", "goal_vector": True, "input_features": views}
+    )
+    assert goal_setting({"encoder_path": "e", "input_features": views}).endswith(
+        "(the goal drawn in the scene)."
+    )
+    views["observation.images.goal"] = {}
+    assert "the goal-aware view and" in goal_setting({"encoder_path": "e", "input_features": views})

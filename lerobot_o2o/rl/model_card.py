@@ -108,9 +108,11 @@ def goal_setting(policy: dict[str, Any]) -> str:
         return "The goal is part of its state input."
     if policy.get("goal_vector"):
         return "The goal reaches it as a command vector (the xyz a user gives; its views draw no goal)."
-    return (
-        "The goal reaches it only through the cameras (the goal-aware view and the goal drawn in the scene)."
+    goal_view = "observation.images.goal" in (policy.get("input_features") or {})
+    seen = (
+        "the goal-aware view and the goal drawn in the scene" if goal_view else "the goal drawn in the scene"
     )
+    return f"The goal reaches it only through the cameras ({seen})."
 
 
 def _origin(entry: dict[str, Any]) -> str:
