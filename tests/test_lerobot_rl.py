@@ -237,6 +237,8 @@ def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, t
         "--batch_size=32",
         "--save_freq=100",
         "--log_freq=50",
+        "--policy.eval_every=100",
+        "--policy.eval_episodes=2",
     ]
     env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
     learner_cmd = [
@@ -266,6 +268,10 @@ def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, t
         acting = re.search(r"acting from update (\d+) \(env step 0\)", actor_log)
         assert acting and int(acting.group(1)) >= 50, actor_log[-2000:]
         assert "[ACTOR] step 200:" in actor_log  # 200 env steps, 4 episodes
+        # it evaluated the weights it held at the hand-over and every 100 env steps, as lerobot-o2o-train does
+        rows = [json.loads(r) for r in (Path(f"{out}_actor") / "eval.jsonl").read_text().splitlines()]
+        assert [(r["env_step"], r["episodes"]) for r in rows] == [(0, 2), (100, 2), (200, 2)]
+        assert rows[0]["update"] >= 50 and all(0 <= r["success"] <= 1 and "mean_return" in r for r in rows)
         # a checkpoint begun after the actor's last transition, so that it holds them, and finished (its
         # dataset written: LeRobot logs "Resume training" then)
         begun = len(logs.read_text(errors="replace"))

@@ -10,8 +10,9 @@ and its teleoperator); this one builds the ``o2o_fetch`` env the policy reads an
 (``explore_batch``: g(t)'s exploration, IBRL's choice between the actors). It takes its first step once the
 learner's weights have ended the offline phase, streams its transitions every 10 steps, loads the latest
 weights between episodes and, with ``policy.max_steps_ahead``, waits while it is that many env steps ahead of
-the learner's online updates (updates per env step then stay ~1, as in ``lerobot-o2o-train``). The gRPC
-clients are LeRobot's (``lerobot.rl.actor``).
+the learner's online updates (updates per env step then stay ~1, as in ``lerobot-o2o-train``). It also
+evaluates the weights it holds every ``policy.eval_every`` env steps, as ``lerobot-o2o-train`` does
+(``eval.jsonl`` in its run directory). The gRPC clients are LeRobot's (``lerobot.rl.actor``).
 """
 
 import logging
@@ -118,6 +119,7 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
     keys = list(cfg.policy.input_features)
     offline_steps = policy.config.offline_steps
     rng = np.random.default_rng(cfg.seed)
+    evaluation = Evaluation(cfg, policy, preprocessor)
 
     def observe(obs) -> dict[str, torch.Tensor]:
         batch = preprocessor(preprocess_observation(stack_observations([obs])))
@@ -141,6 +143,7 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
         start = load_latest(block=True)
     logging.info("[ACTOR] acting from update %d (env step %d)", int(policy.num_updates), start)
     first, step = start, start
+    evaluation.at(step)  # the end-of-offline policy (or, resumed, where the learner's clock stands)
     obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
     batch, episode, episode_return = observe(obs), [], 0.0
     started = time.perf_counter()
@@ -184,9 +187,70 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
                 message["is_success"],
             )
             load_latest(block=False)
+            evaluation.at(step)
             obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
             batch, episode_return = observe(obs), 0.0
+    evaluation.at(step, final=True)
+    evaluation.close()
     env.close()
+
+
+class Evaluation:
+    """Deterministic evaluations of the actor's current weights every ``policy.eval_every`` env steps, as
+    lerobot-o2o-train evaluates (its ``evaluate``, envs side by side), appended to ``eval.jsonl`` in the
+    actor's run directory; a resumed actor skips the env steps its file already has."""
+
+    def __init__(self, cfg, policy, preprocessor):
+        import json
+        from pathlib import Path
+
+        from lerobot_o2o.rl.evaluate import make_policy_env
+        from lerobot_o2o.rl.observations import Featurizer
+
+        self.every, self.episodes, self.seed = (
+            cfg.policy.eval_every,
+            cfg.policy.eval_episodes,
+            cfg.policy.eval_seed,
+        )
+        self.policy, self.path = policy, Path(cfg.output_dir) / "eval.jsonl"
+        self.featurizer = Featurizer(policy, preprocessor, 1, 0)
+        rows = [json.loads(line) for line in self.path.read_text().splitlines()] if self.path.exists() else []
+        self.done = {row["env_step"] for row in rows}
+        self.next = None  # the next env step due (set at the first call)
+        self.envs = []
+        if self.every:
+            n = min(self.episodes, 20)
+            size, rig = cfg.env.image_size, cfg.env.camera_rig
+            self.envs = [make_policy_env(cfg.env.task, policy.config, size, camera_rig=rig) for _ in range(n)]
+
+    def at(self, step: int, final: bool = False) -> None:
+        """Evaluate at ``step`` if one is due there (the first call, each multiple of ``every``, the end)."""
+        if not self.every:
+            return
+        if self.next is None:
+            self.next = step
+        if (step < self.next and not final) or step in self.done:
+            return
+        self.evaluate(step)
+        self.next = (step // self.every + 1) * self.every
+
+    def evaluate(self, step: int) -> None:
+        import json
+
+        from lerobot_o2o.rl.evaluate import evaluate
+
+        f = self.featurizer
+        result = evaluate(self.envs, lambda obs: f.act(f.lerobot_batch(obs)), self.episodes, self.seed)
+        row = {"env_step": step, "update": int(self.policy.num_updates)}
+        row |= {k: v for k, v in result.row().items() if k != "per_episode"}
+        with self.path.open("a") as file:
+            file.write(json.dumps(row) + "\n")
+        self.done.add(step)
+        logging.info("[ACTOR] evaluation at env step %d: success %.0f%%", step, 100 * result.success)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
 
 
 def steps_ahead(env_step: int, updates: int, offline_steps: int) -> int:

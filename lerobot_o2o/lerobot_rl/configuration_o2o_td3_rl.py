@@ -46,6 +46,11 @@ class O2OTD3RLConfig(O2OTD3Config):
     # This package's Fetch actor waits while it is this many env steps ahead of the learner's online updates,
     # so updates per env step stay ~1 as in lerobot-o2o-train; None: it runs free (LeRobot's actor does).
     max_steps_ahead: int | None = None
+    # This package's Fetch actor evaluates the weights it holds at the hand-over and every this many env steps
+    # (deterministic episodes, as lerobot-o2o-train's eval) into <output_dir>_actor/eval.jsonl; 0: never.
+    eval_every: int = 1000
+    eval_episodes: int = 20  # episodes per evaluation, run side by side
+    eval_seed: int = 100_000  # their reset seeds: eval_seed, eval_seed + 1, ... (never a training seed)
     # Per-feature statistics; None: the learner fits the state statistics to the dataset's frames, as
     # lerobot-o2o-train fits them to the demos.
     dataset_stats: dict[str, dict[str, Any]] | None = None
