@@ -314,3 +314,41 @@ def test_the_actor_counts_how_far_it_is_ahead_of_the_learners_online_updates():
     assert steps_ahead(0, 2000, 2000) == 0  # the hand-over's weights: the first step is allowed
     assert steps_ahead(800, 2300, 2000) == 500  # 800 env steps against 300 online updates
     assert steps_ahead(100, 2500, 2000) == -400  # the learner ahead (more than one update per env step)
+
+
+def test_the_actors_evaluations_come_every_eval_every_env_steps_and_a_resumed_actor_skips_those_it_has(
+    tmp_path,
+):
+    from types import SimpleNamespace
+
+    from lerobot.policies import make_pre_post_processors
+
+    import lerobot_policy_o2o  # noqa: F401
+    from lerobot_o2o.lerobot_rl.actor import Evaluation
+    from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
+
+    model = ROOT / "models" / "reach_state"
+    policy = O2OTD3Policy.from_pretrained(model).eval()
+    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(model))
+    cfg = SimpleNamespace(
+        output_dir=tmp_path,
+        policy=SimpleNamespace(eval_every=100, eval_episodes=2, eval_seed=100_000),
+        env=SimpleNamespace(task="reach", image_size=None, camera_rig=None),
+    )
+
+    def steps():
+        return [json.loads(r)["env_step"] for r in (tmp_path / "eval.jsonl").read_text().splitlines()]
+
+    evaluation = Evaluation(cfg, policy, pre)
+    for step in (0, 50, 100, 150):  # episode ends
+        evaluation.at(step)
+    evaluation.at(150, final=True)
+    evaluation.close()
+    assert steps() == [0, 100, 150]
+    resumed = Evaluation(cfg, policy, pre)  # restarted at the learner's clock, 100
+    for step in (100, 150, 200):
+        resumed.at(step)
+    resumed.close()
+    assert steps() == [0, 100, 150, 200]
+    row = json.loads((tmp_path / "eval.jsonl").read_text().splitlines()[-1])
+    assert row["episodes"] == 2 and row["update"] == int(policy.num_updates) and row["success"] == 1.0
