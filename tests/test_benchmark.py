@@ -434,3 +434,14 @@ def test_a_pixel_cell_keeps_its_encoders_config_and_pretraining_data_beside_its_
     assert record["config"]["reconstruction_weight"] == 1.0 and record["config"]["camera_rig"] == "workspace"
     assert record["pretraining_data"]["source"] == "lerobot_o2o/reach_non_expert_200"
     assert not (collect(state, tmp_path / "cells" / "state") / ENCODER_RECORD).exists()
+
+
+def test_table_one_shows_this_packages_pixel_recipes_beside_the_papers_methods_and_no_other_trial(tmp_path):
+    from lerobot_o2o.bench.report import GOAL_COMMAND_RECIPE, PIXEL_RECIPE, table_one_cells
+
+    write_cell(tmp_path, "reach", "o2o", 0, [0.1, 0.2, 0.3])
+    write_cell(tmp_path, "reach", PIXEL_RECIPE, 0, [0.5, 0.9, 1.0])
+    write_cell(tmp_path, "pick_and_place", GOAL_COMMAND_RECIPE, 0, [0.1, 0.5, 0.9])
+    write_cell(tmp_path, "reach", "o2o_shift2", 0, [0.0, 0.1, 0.5])
+    shown = {(c.task, c.method) for c in table_one_cells(load_cells(tmp_path))}
+    assert shown == {("reach", "o2o"), ("reach", PIXEL_RECIPE), ("pick_and_place", GOAL_COMMAND_RECIPE)}

@@ -137,6 +137,13 @@ def split_experiments(cells: list[Cell]) -> tuple[list[Cell], list[Cell]]:
     return [c for c in cells if not flags[c.method]], [c for c in cells if flags[c.method]]
 
 
+def table_one_cells(cells: list[Cell]) -> list[Cell]:
+    """Table I's cells: the paper's methods and, beside them, this package's pixel recipes (trials by name)."""
+    paper_cells, _ = split_experiments(cells)
+    recipes = (PIXEL_RECIPE, GOAL_COMMAND_RECIPE)
+    return paper_cells + [c for c in cells if c.obs == "pixels" and c.method in recipes]
+
+
 def sort_key(cell: Cell) -> tuple[int, int, str]:
     order = METHOD_ORDER.index(cell.method) if cell.method in METHOD_ORDER else -1
     return (cell.obs == "state", order, cell.cell)
@@ -385,8 +392,8 @@ def aggregate(results: Path) -> dict[str, Any]:
         raise FileNotFoundError(
             f"no benchmark cells under {results} (expected <task>/<cell>/seed<k>/eval.jsonl)"
         )
-    paper_cells, _ = split_experiments(cells)
-    table = table_markdown(paper_cells) + "\n".join(experiment_lines(cells) + stage_lines(cells)) + "\n"
+    table = table_markdown(table_one_cells(cells))
+    table += "\n".join(experiment_lines(cells) + stage_lines(cells)) + "\n"
     (results / "table.md").write_text(table)
     (results / "headline.md").write_text(headline_markdown(cells))
     from lerobot_o2o.bench.figures import write_figures  # (the figures read this module's cells)
