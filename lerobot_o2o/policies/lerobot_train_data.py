@@ -236,8 +236,8 @@ def install() -> None:
         if eval_dataset is not None:
             eval_dataset = for_policy(eval_dataset, cfg.trainable_config)
         if isinstance(dataset, PolicyFrames) and cfg.num_workers > 0:
-            # a batch is a few reads of memory (1 ms for 256 Reach samples); a worker's round trip costs 14 ms,
-            # more at each epoch's start, and each worker would hold a copy of the decoded frames
+            # a batch is a few reads of memory (1.5 ms for 256 Reach samples, through 4 workers 17 ms:
+            # experiments/lerobot_train_loader.py), and each worker would hold a copy of the decoded frames
             logging.info(
                 f"lerobot_o2o: the {cfg.trainable_config.type} policy's frames are held in memory, so they load in "
                 f"the training process (num_workers 0 in place of {cfg.num_workers})"
