@@ -41,7 +41,12 @@ def model_card(
             (ibrl, policy.get("best_of_actors")),
             ("a Q-filtered BC term", policy.get("bc_q_filter")),
             (f"{policy.get('num_critics', 2)} LayerNorm critics", policy.get("critic_layer_norm")),
-            ("relative block and goal positions", policy.get("relative_positions")),
+            ("relative block and goal positions", policy.get("relative_positions") and obs == "state"),
+            # from pixels only the goal (a command vector) is a position the policy reads
+            (
+                "the goal's position relative to the gripper",
+                policy.get("relative_positions") and obs == "pixels",
+            ),
         )
         if on
     ]
