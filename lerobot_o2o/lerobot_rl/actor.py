@@ -196,32 +196,34 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
 
 
 class Evaluation:
-    """Deterministic evaluations of the actor's current weights every ``policy.eval_every`` env steps, as
-    lerobot-o2o-train evaluates (its ``evaluate``, envs side by side), appended to ``eval.jsonl`` in the
-    actor's run directory; a resumed actor skips the env steps its file already has."""
+    """When the actor evaluates: at its first step and every ``policy.eval_every`` env steps, with
+    lerobot-o2o-train's own :class:`~lerobot_o2o.rl.evaluations.Evaluations` (its envs side by side, its
+    ``eval.jsonl`` / ``eval.csv`` rows) in the actor's run directory; a resumed actor keeps the rows its log
+    has and skips their env steps."""
 
     def __init__(self, cfg, policy, preprocessor):
         import json
         from pathlib import Path
 
+        from lerobot_o2o.rl.config import EvalConfig
         from lerobot_o2o.rl.evaluate import make_policy_env
+        from lerobot_o2o.rl.evaluations import Evaluations
         from lerobot_o2o.rl.observations import Featurizer
 
-        self.every, self.episodes, self.seed = (
-            cfg.policy.eval_every,
-            cfg.policy.eval_episodes,
-            cfg.policy.eval_seed,
-        )
-        self.policy, self.path = policy, Path(cfg.output_dir) / "eval.jsonl"
-        self.featurizer = Featurizer(policy, preprocessor, 1, 0)
-        rows = [json.loads(line) for line in self.path.read_text().splitlines()] if self.path.exists() else []
-        self.done = {row["env_step"] for row in rows}
-        self.next = None  # the next env step due (set at the first call)
-        self.envs = []
+        p = cfg.policy
+        self.every, self.policy, out = p.eval_every, policy, Path(cfg.output_dir)
+        envs = []
         if self.every:
-            n = min(self.episodes, 20)
             size, rig = cfg.env.image_size, cfg.env.camera_rig
-            self.envs = [make_policy_env(cfg.env.task, policy.config, size, camera_rig=rig) for _ in range(n)]
+            envs = [
+                make_policy_env(cfg.env.task, policy.config, size, camera_rig=rig)
+                for _ in range(min(p.eval_episodes, 20))
+            ]
+        eval_cfg = EvalConfig(every=p.eval_every, episodes=p.eval_episodes, seed=p.eval_seed)
+        self.evals = Evaluations(eval_cfg, out, Featurizer(policy, preprocessor, 1, 0), None, envs, [])
+        log = out / "eval.jsonl"
+        self.evals.rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
+        self.next = None  # the next env step due (set at the first call)
 
     def at(self, step: int, final: bool = False) -> None:
         """Evaluate at ``step`` if one is due there (the first call, each multiple of ``every``, the end)."""
@@ -229,28 +231,16 @@ class Evaluation:
             return
         if self.next is None:
             self.next = step
-        if (step < self.next and not final) or step in self.done:
+        if (step < self.next and not final) or any(r["env_step"] == step for r in self.evals.rows):
             return
-        self.evaluate(step)
+        row = self.evals.run(
+            {"env_step": step, "update": int(self.policy.num_updates)}, {}, self.policy.state_dict
+        )
         self.next = (step // self.every + 1) * self.every
-
-    def evaluate(self, step: int) -> None:
-        import json
-
-        from lerobot_o2o.rl.evaluate import evaluate
-
-        f = self.featurizer
-        result = evaluate(self.envs, lambda obs: f.act(f.lerobot_batch(obs)), self.episodes, self.seed)
-        row = {"env_step": step, "update": int(self.policy.num_updates)}
-        row |= {k: v for k, v in result.row().items() if k != "per_episode"}
-        with self.path.open("a") as file:
-            file.write(json.dumps(row) + "\n")
-        self.done.add(step)
-        logging.info("[ACTOR] evaluation at env step %d: success %.0f%%", step, 100 * result.success)
+        logging.info("[ACTOR] evaluation at env step %d: success %.0f%%", step, 100 * row["success"])
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        self.evals.close()
 
 
 def steps_ahead(env_step: int, updates: int, offline_steps: int) -> int:
