@@ -51,10 +51,10 @@ def lerobot_eval_in_process(policy_path: Path, task: str, output_dir: Path, epis
     from lerobot.scripts import lerobot_eval
 
     import lerobot_policy_o2o  # noqa: F401  (what lerobot-eval's plugin discovery imports)
+    from lerobot_o2o.rl.evaluate import lerobot_eval_flags
 
-    argv = [f"--policy.path={policy_path}", "--env.type=o2o_fetch", f"--env.task={task}", *flags]
-    argv += [f"--eval.n_episodes={episodes}", "--eval.batch_size=1", "--policy.device=cpu", f"--seed={seed}"]
-    with mock.patch.object(sys, "argv", ["lerobot-eval", *argv, f"--output_dir={output_dir}"]):
+    argv = lerobot_eval_flags(policy_path, task, output_dir, episodes, seed, flags)
+    with mock.patch.object(sys, "argv", ["lerobot-eval", *argv]):
         lerobot_eval.eval_main()  # its path arguments are read from sys.argv, as the command gives them
     return json.loads((Path(output_dir) / "eval_info.json").read_text())["overall"]
 

@@ -131,6 +131,28 @@ def stack_observations(observations: list[dict[str, Any]]) -> dict[str, Any]:
     return np.stack(observations)
 
 
+def lerobot_eval_flags(
+    policy_path: Path | str,
+    task: str,
+    output_dir: Path | str,
+    episodes: int,
+    seed: int = 0,
+    extra_args: tuple[str, ...] = (),
+) -> list[str]:
+    """``lerobot-eval``'s flags for a saved policy on ``task``: CPU, one env at a time."""
+    return [
+        f"--policy.path={policy_path}",
+        "--env.type=o2o_fetch",
+        f"--env.task={task}",
+        *extra_args,
+        f"--eval.n_episodes={episodes}",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--seed={seed}",
+        f"--output_dir={output_dir}",
+    ]
+
+
 def run_lerobot_eval(
     policy_path: Path | str,
     task: str,
@@ -148,15 +170,7 @@ def run_lerobot_eval(
 
     cmd = [
         str(Path(sys.executable).parent / "lerobot-eval"),
-        f"--policy.path={policy_path}",
-        "--env.type=o2o_fetch",
-        f"--env.task={task}",
-        *extra_args,
-        f"--eval.n_episodes={episodes}",
-        "--eval.batch_size=1",
-        "--policy.device=cpu",
-        f"--seed={seed}",
-        f"--output_dir={output_dir}",
+        *lerobot_eval_flags(policy_path, task, output_dir, episodes, seed, extra_args),
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
