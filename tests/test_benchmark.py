@@ -163,14 +163,15 @@ def test_every_method_composes_a_valid_training_config(method):
     import lerobot_policy_o2o  # noqa: F401
     from lerobot_o2o.rl.trainer import TrainConfig
 
+    task = load_method(method).get("task", "reach")
     for obs in ("state", "pixels"):
         try:
-            config = compose("reach", method, obs)
+            config = compose(task, method, obs)
         except ValueError as err:
             assert "only: use obs=" in str(err) and load_method(method)["obs"] != obs
             continue
         cfg = draccus.decode(TrainConfig, config)
-        assert cfg.task == "reach"
+        assert cfg.task == task
         if method == "ferm":
             assert cfg.policy.type == "ferm_sac" and not hasattr(cfg.policy, "alpha")
             assert cfg.policy.encoder_path == config["policy"].get("encoder_path")
@@ -178,6 +179,12 @@ def test_every_method_composes_a_valid_training_config(method):
             assert cfg.policy.transition_steps == 0
         if method == "o2o_no_gsi" and obs == "pixels":
             assert cfg.policy.encoder_path == "outputs/encoders/reach_expert_no_gsi"
+
+
+def test_a_trial_limited_to_one_task_refuses_another():
+    with pytest.raises(ValueError, match="runs on pick_and_place only: use task='pick_and_place'"):
+        compose("reach", "o2o_demo_rl_goal_vector_64px_utd2", "pixels")
+    assert compose("pick_and_place", "o2o_demo_rl_goal_vector_64px_utd2", "pixels")["updates_per_step"] == 2
 
 
 def test_unknown_method_and_obs_are_refused():

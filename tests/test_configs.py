@@ -65,7 +65,7 @@ def _spec(path):
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("trials/*.json")), ids=lambda p: p.stem)
 def test_each_trial_starts_from_one_flat_config_and_names_its_docs_page(path):
     spec = _spec(path)
-    assert set(spec) <= {"label", "about", "obs", "docs", "start", "overrides"}, path.name
+    assert set(spec) <= {"label", "about", "obs", "task", "docs", "start", "overrides"}, path.name
     assert spec["start"] in ("recipe", "paper") and "base" not in spec  # one level, no chain
     docs = CONFIGS.parent / spec["docs"]
     assert docs.is_file() and path.stem in docs.read_text(), (path.name, spec["docs"])

@@ -69,7 +69,7 @@ def methods() -> list[str]:
 
 
 def load_method(method: str) -> dict[str, Any]:
-    """A method's spec (label, about, start, overrides, the obs it is limited to if any); ``"experiment"``
+    """A method's spec (label, about, start, overrides, the obs and task it is limited to if any); ``"experiment"``
     says whether it is a trial (kept out of the paper's table)."""
     if method == RECIPE:
         return {**RECIPE_SPEC, "experiment": False}
@@ -117,6 +117,8 @@ def compose(task: str, method: str, obs: str = "state") -> dict[str, Any]:
     spec = load_method(method)
     if spec.get("obs", obs) != obs:
         raise ConfigError(f"method {method!r} runs from {spec['obs']} only: use obs={spec['obs']!r}")
+    if spec.get("task", task) != task:
+        raise ConfigError(f"method {method!r} runs on {spec['task']} only: use task={spec['task']!r}")
     overrides = json.loads(json.dumps(spec["overrides"]).replace("{task}", task))
     return _merge(start_config(spec["start"], task, obs), overrides)
 
