@@ -25,7 +25,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     sys.path.insert(0, str(ROOT))
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--eval_seed", type=int, default=100_000, help="the trainer's default eval seed")
     parser.add_argument("--out", type=Path, required=True, help="results JSON (rows keyed by folder)")
     parser.add_argument("--threads", type=int, default=1)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
 
     from lerobot.configs.policies import PreTrainedConfig

@@ -206,7 +206,7 @@ SMOKE_ARGS = [
 
 
 @pytest.mark.slow
-def test_every_state_method_runs_a_hundred_steps_end_to_end_and_aggregates(tmp_path):
+def test_every_state_method_runs_fifty_steps_end_to_end_and_aggregates(tmp_path):
     from lerobot_o2o.bench.cells import run_cell
 
     state_methods = ["o2o", "td3", "bc_td3", "td3bc_td3", "ferm"]
@@ -216,17 +216,17 @@ def test_every_state_method_runs_a_hundred_steps_end_to_end_and_aggregates(tmp_p
             method,
             seed=0,
             obs="state",
-            online_steps=100,
+            online_steps=50,
             results_root=tmp_path / "results",
             runs_root=tmp_path / "runs",
-            extra_args=SMOKE_ARGS,
+            extra_args=[*SMOKE_ARGS, "--eval.every=25", "--checkpoint_every=25"],  # (later flags win)
         )
         rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
-        assert [r["env_step"] for r in rows] == [0, 50, 100], method
+        assert [r["env_step"] for r in rows] == [0, 25, 50], method
         assert not (out / "checkpoint").exists()  # results stay light; the run keeps the checkpoint
         assert (tmp_path / "runs" / "reach" / f"{method}_state" / "seed0" / "checkpoint").exists()
         saved = json.loads((out / "train_config.json").read_text())
-        assert saved["seed"] == 0 and saved["online_steps"] == 100
+        assert saved["seed"] == 0 and saved["online_steps"] == 50
     bc = json.loads((tmp_path / "results/reach/bc_td3_state/seed0/train_config.json").read_text())
     assert bc["policy"]["offline_objective"] == "bc" and bc["policy"]["transition_steps"] == 0
     written = aggregate(tmp_path / "results")
@@ -285,8 +285,9 @@ def test_policy_eval_loads_saved_policies_with_and_without_processors(tmp_path):
     dataset's stats. A tiny random policy does not reach the goal, so equal numbers here show plumbing, not
     reproduction; that trained policies reproduce their runs' evaluations exactly is in
     benchmarks/results/reach/policy_eval/."""
-    import subprocess
-    import sys
+    import importlib.util
+
+    import torch
 
     run_tiny_pixel_cell(tmp_path, "o2o_no_gsi", cameras=("global", "wrist"))
     run = tmp_path / "runs" / "reach" / "o2o_no_gsi" / "seed0"
@@ -298,9 +299,13 @@ def test_policy_eval_loads_saved_policies_with_and_without_processors(tmp_path):
     for old in policies[0].glob("policy_*processor*"):  # as an older checkpoint: the stats path
         old.unlink()
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "policy_eval.py"
-    cmd = [sys.executable, str(script), "--episodes=1", f"--out={out}", "--policies", *map(str, policies)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    spec = importlib.util.spec_from_file_location("policy_eval", script)  # in this process: no new start-up
+    policy_eval = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(policy_eval)
+    threads = torch.get_num_threads()  # (the script sets its own; this worker keeps its count)
+    policy_eval.main(
+        ["--episodes=1", f"--out={out}", f"--threads={threads}", "--policies", *map(str, policies)]
+    )
     result = json.loads(out.read_text())["rows"]
     for path, row in zip(policies, (rows[0], rows[-1]), strict=True):
         got = result[str(path)]

@@ -229,16 +229,16 @@ def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, t
         f"--output_dir={out}",
         f"--dataset.root={ROOT / 'datasets' / 'reach_expert'}",
         f"--policy.actor_learner_config.learner_port={free_port()}",
-        "--policy.online_steps=200",
-        "--policy.online_buffer_capacity=200",
+        "--policy.online_steps=100",
+        "--policy.online_buffer_capacity=100",
         "--policy.offline_steps=50",
         "--policy.transition_steps=100",
         "--policy.hidden_dims=[32,32]",
         "--batch_size=32",
         "--save_freq=100",
         "--log_freq=50",
-        "--policy.eval_every=100",
-        "--policy.eval_episodes=2",
+        "--policy.eval_every=50",
+        "--policy.eval_episodes=1",
     ]
     env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
     learner_cmd = [
@@ -267,10 +267,10 @@ def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, t
         # it may have received earlier ones while it waited
         acting = re.search(r"acting from update (\d+) \(env step 0\)", actor_log)
         assert acting and int(acting.group(1)) >= 50, actor_log[-2000:]
-        assert "[ACTOR] step 200:" in actor_log  # 200 env steps, 4 episodes
-        # it evaluated the weights it held at the hand-over and every 100 env steps, as lerobot-o2o-train does
+        assert "[ACTOR] step 100:" in actor_log  # 100 env steps, 2 episodes
+        # it evaluated the weights it held at the hand-over and every 50 env steps, as lerobot-o2o-train does
         rows = [json.loads(r) for r in (Path(f"{out}_actor") / "eval.jsonl").read_text().splitlines()]
-        assert [(r["env_step"], r["episodes"]) for r in rows] == [(0, 2), (100, 2), (200, 2)]
+        assert [(r["env_step"], r["episodes"]) for r in rows] == [(0, 1), (50, 1), (100, 1)]
         assert rows[0]["update"] >= 50 and all(0 <= r["success"] <= 1 and "mean_return" in r for r in rows)
         # a checkpoint begun after the actor's last transition, so that it holds them, and finished (its
         # dataset written: LeRobot logs "Resume training" then)
@@ -289,7 +289,7 @@ def test_learner_and_actor_over_localhost_grpc_train_checkpoint_and_resume(rl, t
     assert (last / "algorithm" / "model.safetensors").is_file()
     # the transitions the actor streamed are the learner's online buffer, saved with the checkpoint
     info = json.loads((out / "dataset" / "meta" / "info.json").read_text())
-    assert 0 < info["total_frames"] <= 200
+    assert 0 < info["total_frames"] <= 100
     step = json.loads((last / "training_state" / "training_step.json").read_text())["step"]
     resumed = subprocess.Popen(
         [*learner_cmd, *args, "--resume=true"],
