@@ -4,6 +4,7 @@ fast dataset conversion, and a learner and an actor over localhost gRPC."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import signal
@@ -324,12 +325,12 @@ def test_the_actors_evaluations_come_every_eval_every_env_steps_and_a_resumed_ac
     from lerobot.policies import make_pre_post_processors
 
     import lerobot_policy_o2o  # noqa: F401
-    from lerobot_o2o.lerobot_rl.actor import Evaluation
+    from lerobot_o2o.lerobot_rl.actor import Acting, Evaluation
     from lerobot_o2o.policies.o2o_td3.modeling_o2o_td3 import O2OTD3Policy
 
     model = ROOT / "models" / "reach_state"
     policy = O2OTD3Policy.from_pretrained(model).eval()
-    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(model))
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model))
     cfg = SimpleNamespace(
         output_dir=tmp_path,
         policy=SimpleNamespace(eval_every=100, eval_episodes=2, eval_seed=100_000),
@@ -339,16 +340,81 @@ def test_the_actors_evaluations_come_every_eval_every_env_steps_and_a_resumed_ac
     def steps():
         return [json.loads(r)["env_step"] for r in (tmp_path / "eval.jsonl").read_text().splitlines()]
 
-    evaluation = Evaluation(cfg, policy, pre)
+    acting = Acting(policy, pre, post)
+    evaluation = Evaluation(cfg, acting)
     for step in (0, 50, 100, 150):  # episode ends
-        evaluation.at(step)
-    evaluation.at(150, final=True)
+        evaluation.at(step, 7)
+    evaluation.at(150, 7, final=True)
     evaluation.close()
     assert steps() == [0, 100, 150]
-    resumed = Evaluation(cfg, policy, pre)  # restarted at the learner's clock, 100
+    resumed = Evaluation(cfg, acting)  # restarted at the learner's clock, 100
     for step in (100, 150, 200):
-        resumed.at(step)
+        resumed.at(step, 9)
     resumed.close()
     assert steps() == [0, 100, 150, 200]
     row = json.loads((tmp_path / "eval.jsonl").read_text().splitlines()[-1])
-    assert row["episodes"] == 2 and row["update"] == int(policy.num_updates) and row["success"] == 1.0
+    assert row["episodes"] == 2 and row["update"] == 9 and row["success"] == 1.0
+
+
+SAC_CONFIG = ROOT / "configs" / "lerobot_rl" / "sac" / "pick_and_place.json"
+
+
+def test_the_actor_drives_lerobots_sac_as_lerobots_actor_does(rl, tmp_path, monkeypatch):
+    """A LeRobot policy that is not this package's (0.6.1's SAC: ``gaussian_actor``) acts from the weights the
+    learner pushed, through its own pre- and postprocessor; the transitions carry raw observations (the
+    learner normalises its batches) and the executed actions; it is evaluated as O2O-TD3 is."""
+    from queue import Queue
+    from threading import Event
+
+    import draccus
+    from lerobot.policies import make_policy
+    from lerobot.rl.algorithms.factory import make_algorithm
+    from lerobot.rl.train_rl import TrainRLServerPipelineConfig
+    from lerobot.transport.utils import bytes_to_python_object, bytes_to_transitions, state_to_bytes
+
+    from lerobot_o2o.lerobot_rl.actor import act
+    from lerobot_o2o.lerobot_rl.configuration_o2o_td3_rl import O2OTD3RLConfig
+
+    monkeypatch.setattr(O2OTD3RLConfig, "eval_episodes", 2)  # (the evaluation defaults such a config takes)
+    args = [f"--config_path={SAC_CONFIG}", f"--output_dir={tmp_path / 'run'}", "--policy.online_steps=60"]
+    cfg = draccus.parse(TrainRLServerPipelineConfig, args=args)
+    cfg.validate()
+    # the learner's side: weights whose Gaussian is a point at tanh(0.5) in every action dimension
+    learner = make_algorithm(cfg.algorithm, make_policy(cfg.policy, env_cfg=cfg.env))
+    head = learner.policy.actor
+    with torch.no_grad():
+        head.mean_layer.weight.zero_(), head.mean_layer.bias.fill_(0.5)
+        head.std_layer.weight.zero_(), head.std_layer.bias.fill_(-30.0)  # (clamped to std_min)
+    learner.optimization_step = 7
+    parameters, transitions, interactions = Queue(), Queue(), Queue()
+    parameters.put(state_to_bytes(learner.get_weights()))  # as the learner pushes them
+    act(cfg, Event(), parameters, transitions, interactions)
+
+    sent = [t for _ in range(transitions.qsize()) for t in bytes_to_transitions(transitions.get())]
+    assert len(sent) == 60
+    actions = torch.cat([t["action"] for t in sent])
+    # the learner's weights, unnormalised by the postprocessor (the demos' actions span [-1, 1]); 0.6.1's
+    # Gaussian takes its scale as the covariance, so std_min 1e-5 samples with a std of ~0.003
+    torch.testing.assert_close(actions, torch.full_like(actions, math.tanh(0.5)), atol=0.03, rtol=0)
+    assert abs(actions.mean().item() - math.tanh(0.5)) < 2e-3
+    state = sent[0]["state"]
+    assert set(state) == {"observation.state", "observation.environment_state"}
+    assert state["observation.state"][0, 0] > 1.0  # the gripper's x in metres: raw, not min-max normalised
+    episode_end = bytes_to_python_object(interactions.get())
+    assert episode_end["Interaction step"] == 50 and interactions.empty()
+    rows = [json.loads(r) for r in (Path(f"{tmp_path / 'run'}") / "eval.jsonl").read_text().splitlines()]
+    assert [(r["env_step"], r["update"], r["episodes"]) for r in rows] == [(0, 7, 2), (60, 7, 2)]
+
+
+def test_the_sac_configs_normalisation_stats_are_its_demos_and_the_rest_lerobots_defaults():
+    config = json.loads(SAC_CONFIG.read_text())
+    stats = json.loads((ROOT / config["dataset"]["root"] / "meta" / "stats.json").read_text())
+    given = config["policy"]["dataset_stats"]
+    assert set(given) == {"observation.state", "observation.environment_state", "action"}
+    for key, value in given.items():
+        assert value == {"min": stats[key]["min"], "max": stats[key]["max"]}, key
+    assert config["algorithm"] == {"type": "sac"}  # LeRobot's SAC as it ships
+    assert (
+        config["env"]
+        == json.loads((ROOT / "configs" / "lerobot_rl" / "pick_and_place.json").read_text())["env"]
+    )

@@ -13,6 +13,9 @@ weights between episodes and, with ``policy.max_steps_ahead``, waits while it is
 the learner's online updates (updates per env step then stay ~1, as in ``lerobot-o2o-train``). It also
 evaluates the weights it holds every ``policy.eval_every`` env steps, as ``lerobot-o2o-train`` does
 (``eval.jsonl`` in its run directory). The gRPC clients are LeRobot's (``lerobot.rl.actor``).
+
+Another LeRobot policy (0.6.1's SAC, ``configs/lerobot_rl/sac/``) acts as LeRobot's actor makes it act
+(:class:`Acting`), from the learner's first weights, under the same pacing and evaluation.
 """
 
 import logging
@@ -107,53 +110,56 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
     from lerobot.transport.utils import bytes_to_state_dict, python_object_to_bytes
     from lerobot.utils.random_utils import set_seed
 
-    from lerobot_o2o.rl.evaluate import make_policy_env, stack_observations
+    from lerobot_o2o.lerobot_rl.algorithm import UPDATES
+    from lerobot_o2o.rl.evaluate import stack_observations
 
     set_seed(cfg.seed)
     policy = make_policy(cfg=cfg.policy, env_cfg=cfg.env).eval()
     algorithm = make_algorithm(cfg=cfg.algorithm, policy=policy)
-    preprocessor, _ = make_pre_post_processors(policy_cfg=cfg.policy, dataset_stats=cfg.policy.dataset_stats)
-    env = make_policy_env(
-        cfg.env.task, policy.config, image_size=cfg.env.image_size, camera_rig=cfg.env.camera_rig
-    )
+    processors = make_pre_post_processors(policy_cfg=cfg.policy, dataset_stats=cfg.policy.dataset_stats)
+    acting = Acting(policy, *processors)
+    env = acting.make_env(cfg.env)
     keys = list(cfg.policy.input_features)
-    offline_steps = policy.config.offline_steps
+    offline_steps = getattr(policy.config, "offline_steps", 0)  # (an algorithm without an offline phase: 0)
     rng = np.random.default_rng(cfg.seed)
-    evaluation = Evaluation(cfg, policy, preprocessor)
+    evaluation = Evaluation(cfg, acting)
+    learner = {"updates": 0}  # the update count of the weights loaded last
 
     def observe(obs) -> dict[str, torch.Tensor]:
-        batch = preprocessor(preprocess_observation(stack_observations([obs])))
+        batch = acting.transition_observation(preprocess_observation(stack_observations([obs])))
         return {k: batch[k] for k in keys}
 
     def load_latest(block: bool) -> int | None:
-        """The newest weights the learner pushed, if any: loaded; returns the learner's env-step count."""
+        """The newest weights the learner pushed, if any: loaded; returns the learner's env-step count (0
+        where its weights do not say)."""
         item = get_last_item_from_queue(parameters, block=block, timeout=1.0)
         if item is None:
             return None
         weights = bytes_to_state_dict(item)
         algorithm.load_weights(weights, device=cfg.policy.device)
-        logging.info("[ACTOR] weights of update %d loaded", int(policy.num_updates))
-        return int(weights["env_steps"])
+        learner["updates"] = int(weights[UPDATES])
+        logging.info("[ACTOR] weights of update %d loaded", learner["updates"])
+        return int(weights.get("env_steps", 0))
 
     logging.info("[ACTOR] waiting for the learner's end-of-offline weights (%d updates)", offline_steps)
-    start = 0
-    while int(policy.num_updates) < offline_steps or start is None:
+    start = None
+    while learner["updates"] < offline_steps or start is None:
         if shutdown_event.is_set():
             return
         start = load_latest(block=True)
-    logging.info("[ACTOR] acting from update %d (env step %d)", int(policy.num_updates), start)
+    logging.info("[ACTOR] acting from update %d (env step %d)", learner["updates"], start)
     first, step = start, start
-    evaluation.at(step)  # the end-of-offline policy (or, resumed, where the learner's clock stands)
+    evaluation.at(step, learner["updates"])  # the end-of-offline policy (resumed: where the learner stands)
     obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
     batch, episode, episode_return = observe(obs), [], 0.0
     started = time.perf_counter()
-    ahead = cfg.policy.max_steps_ahead
+    ahead = getattr(cfg.policy, "max_steps_ahead", DEFAULT_STEPS_AHEAD)
     while step < cfg.policy.online_steps and not shutdown_event.is_set():
-        while ahead is not None and steps_ahead(step, int(policy.num_updates), offline_steps) > ahead:
+        while ahead is not None and steps_ahead(step, learner["updates"], offline_steps) > ahead:
             if shutdown_event.is_set():
                 return
             load_latest(block=True)  # the learner catches up (its next push)
-        action = policy.explore_batch(batch, offline_steps + step + 1, rng)
+        action = acting.explore(batch, offline_steps + step + 1, rng)
         obs, reward, terminated, truncated, info = env.step(action[0])
         next_batch = observe(obs)
         episode.append(
@@ -187,55 +193,109 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
                 message["is_success"],
             )
             load_latest(block=False)
-            evaluation.at(step)
+            evaluation.at(step, learner["updates"])
             obs, _ = env.reset(seed=cfg.seed + 10_000_000 + step)
             batch, episode_return = observe(obs), 0.0
-    evaluation.at(step, final=True)
+    evaluation.at(step, learner["updates"], final=True)
     evaluation.close()
     env.close()
+
+
+DEFAULT_STEPS_AHEAD = 500  # a policy config without max_steps_ahead (LeRobot's): o2o_td3_rl's default
+
+
+class Acting:
+    """How the actor acts with the learner's policy. This package's policies act as ``lerobot-o2o-train``'s
+    collector does (``explore_batch``: the schedule's exploration, IBRL's choice between the actors) and
+    normalise their own inputs; any other LeRobot policy (0.6.1's SAC: ``gaussian_actor``) acts as LeRobot's
+    actor makes it: its preprocessor's observation, ``select_action`` (SAC samples its Gaussian), its
+    postprocessor's action, the transitions holding the raw observations that the learner normalises."""
+
+    def __init__(self, policy, preprocessor, postprocessor):
+        self.policy, self.preprocessor, self.postprocessor = policy, preprocessor, postprocessor
+        self.ours = hasattr(policy, "explore_batch")
+
+    def make_env(self, env_cfg):
+        """The env the policy reads: for this package's policies the one ``lerobot-o2o-train`` evaluates
+        them in; for others the ``o2o_fetch`` env as ``--env.*`` says, with its episode length."""
+        from gymnasium.wrappers import TimeLimit
+
+        from lerobot_o2o.envs import O2OFetchEnv
+        from lerobot_o2o.rl.evaluate import make_policy_env
+
+        if self.ours:
+            return make_policy_env(
+                env_cfg.task, self.policy.config, image_size=env_cfg.image_size, camera_rig=env_cfg.camera_rig
+            )
+        env = O2OFetchEnv(
+            env_cfg.task,
+            cameras=env_cfg.cameras,
+            image_size=env_cfg.image_size,
+            obs_type=env_cfg.obs_type,
+            camera_rig=env_cfg.camera_rig,
+        )
+        return TimeLimit(env, env_cfg.episode_length)
+
+    def transition_observation(self, observation: dict) -> dict:
+        """An observation as the transitions carry it to the learner."""
+        return self.preprocessor(observation) if self.ours else observation
+
+    def explore(self, batch: dict, t: int, rng) -> np.ndarray:
+        """The behaviour policy's actions (schedule time ``t``, for this package's policies)."""
+        if self.ours:
+            return self.policy.explore_batch(batch, t, rng)
+        return self.act(self.preprocessor.process_observation(batch))
+
+    # the evaluation's featurizer (rl/evaluations.Evaluations): its batch, then its actions
+    def lerobot_batch(self, obs: dict) -> dict:
+        from lerobot.envs.utils import preprocess_observation
+
+        batch = preprocess_observation(obs)
+        return self.preprocessor(batch) if self.ours else self.preprocessor.process_observation(batch)
+
+    @torch.no_grad()
+    def act(self, batch: dict) -> np.ndarray:
+        action = self.policy.select_action(batch)  # (this package's: deterministic, in the env's units)
+        return (action if self.ours else self.postprocessor.process_action(action)).cpu().numpy()
 
 
 class Evaluation:
     """When the actor evaluates: at its first step and every ``policy.eval_every`` env steps, with
     lerobot-o2o-train's own :class:`~lerobot_o2o.rl.evaluations.Evaluations` (its envs side by side, its
     ``eval.jsonl`` / ``eval.csv`` rows) in the actor's run directory; a resumed actor keeps the rows its log
-    has and skips their env steps."""
+    has and skips their env steps. A policy config without the eval fields (LeRobot's) evaluates with
+    o2o_td3_rl's defaults."""
 
-    def __init__(self, cfg, policy, preprocessor):
+    def __init__(self, cfg, acting: Acting):
         import json
         from pathlib import Path
 
+        from lerobot_o2o.lerobot_rl.configuration_o2o_td3_rl import O2OTD3RLConfig
         from lerobot_o2o.rl.config import EvalConfig
-        from lerobot_o2o.rl.evaluate import make_policy_env
         from lerobot_o2o.rl.evaluations import Evaluations
-        from lerobot_o2o.rl.observations import Featurizer
 
-        p = cfg.policy
-        self.every, self.policy, out = p.eval_every, policy, Path(cfg.output_dir)
-        envs = []
-        if self.every:
-            size, rig = cfg.env.image_size, cfg.env.camera_rig
-            envs = [
-                make_policy_env(cfg.env.task, policy.config, size, camera_rig=rig)
-                for _ in range(min(p.eval_episodes, 20))
-            ]
-        eval_cfg = EvalConfig(every=p.eval_every, episodes=p.eval_episodes, seed=p.eval_seed)
-        self.evals = Evaluations(eval_cfg, out, Featurizer(policy, preprocessor, 1, 0), None, envs, [])
+        p, defaults = cfg.policy, O2OTD3RLConfig
+        every, episodes, seed = (
+            getattr(p, name, getattr(defaults, name)) for name in ("eval_every", "eval_episodes", "eval_seed")
+        )
+        self.every, self.policy, out = every, acting.policy, Path(cfg.output_dir)
+        envs = [acting.make_env(cfg.env) for _ in range(min(episodes, 20))] if every else []
+        eval_cfg = EvalConfig(every=every, episodes=episodes, seed=seed)
+        self.evals = Evaluations(eval_cfg, out, acting, None, envs, [])
         log = out / "eval.jsonl"
         self.evals.rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
         self.next = None  # the next env step due (set at the first call)
 
-    def at(self, step: int, final: bool = False) -> None:
-        """Evaluate at ``step`` if one is due there (the first call, each multiple of ``every``, the end)."""
+    def at(self, step: int, updates: int, final: bool = False) -> None:
+        """Evaluate at ``step`` if one is due there (the first call, each multiple of ``every``, the end);
+        ``updates``: the learner's update count of the weights acting."""
         if not self.every:
             return
         if self.next is None:
             self.next = step
         if (step < self.next and not final) or any(r["env_step"] == step for r in self.evals.rows):
             return
-        row = self.evals.run(
-            {"env_step": step, "update": int(self.policy.num_updates)}, {}, self.policy.state_dict
-        )
+        row = self.evals.run({"env_step": step, "update": updates}, {}, self.policy.state_dict)
         self.next = (step // self.every + 1) * self.every
         logging.info("[ACTOR] evaluation at env step %d: success %.0f%%", step, 100 * row["success"])
 

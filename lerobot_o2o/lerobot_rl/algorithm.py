@@ -265,7 +265,8 @@ def transitions_from_columns(dataset, state_keys: list[str]) -> list[dict]:
 
 def install() -> None:
     """Shims for 0.6.1's ``lerobot.rl``, each to drop once upstream has its fix: ``get_algorithm_class``
-    names SAC alone (wrapped to answer ``o2o_td3``); an empty online buffer cannot be checkpointed; a
+    names SAC alone (wrapped to answer ``o2o_td3``; every algorithm's pushed weights then carry the learner's
+    update count, :func:`count_updates_in_weights`); an empty online buffer cannot be checkpointed; a
     state dataset's transitions are read from its table, not decoded frame by frame."""
     from lerobot.rl.algorithms import factory
 
@@ -274,7 +275,9 @@ def install() -> None:
     upstream = factory.get_algorithm_class
 
     def get_algorithm_class(name: str):
-        return O2OTD3Algorithm if name == ALGORITHM else upstream(name)
+        cls = O2OTD3Algorithm if name == ALGORITHM else upstream(name)
+        count_updates_in_weights(cls)
+        return cls
 
     get_algorithm_class.o2o_wrapped = True
     factory.get_algorithm_class = get_algorithm_class
@@ -302,3 +305,21 @@ def install() -> None:
 
     lerobotdataset_to_transitions.upstream = upstream_convert
     ReplayBuffer._lerobotdataset_to_transitions = staticmethod(lerobotdataset_to_transitions)
+
+
+UPDATES = "optimization_step"  # the key of the learner's update count in the weights it pushes
+
+
+def count_updates_in_weights(cls: type[RLAlgorithm]) -> None:
+    """Add the learner's update count to the weights ``cls`` pushes to the actor, so that the actor can keep
+    within ``max_steps_ahead`` env steps of any algorithm's learner (0.6.1's SAC sends its actor's weights
+    alone). ``load_weights`` of each algorithm reads only its own keys."""
+    if getattr(cls.get_weights, "counts_updates", False):
+        return
+    upstream = cls.get_weights
+
+    def get_weights(self) -> dict[str, Any]:
+        return {**upstream(self), UPDATES: torch.tensor(int(self.optimization_step))}
+
+    get_weights.counts_updates = True
+    cls.get_weights = get_weights
