@@ -418,3 +418,17 @@ def test_the_sac_configs_normalisation_stats_are_its_demos_and_the_rest_lerobots
         config["env"]
         == json.loads((ROOT / "configs" / "lerobot_rl" / "pick_and_place.json").read_text())["env"]
     )
+
+
+def test_the_head_to_head_cell_script_finds_each_algorithms_config_and_names_the_missing_ones():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "lerobot_rl_cell", ROOT / "benchmarks" / "lerobot_rl_cell.py"
+    )
+    cell = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cell)
+    assert cell.config_path("pick_and_place", "o2o_td3") == CONFIG.with_name("pick_and_place.json")
+    assert cell.config_path("pick_and_place", "sac") == SAC_CONFIG
+    with pytest.raises(SystemExit, match=r"no sac config for reach .*: there are \['pick_and_place'\]"):
+        cell.config_path("reach", "sac")
