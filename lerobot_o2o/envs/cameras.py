@@ -85,6 +85,19 @@ def check_views_hide_goal(cameras: list[str], rig_name: str) -> None:
         )
 
 
+def check_views_show_goal(cameras: list[str], rig_name: str) -> None:
+    """Rendered hindsight (rendered_hindsight) relabels a goal the policy sees in its views: some view must
+    show it (the goal camera, or a rig that draws the marker)."""
+    rig = check_rig(rig_name)
+    if not cameras or not ("goal" in cameras or rig.goal_sphere_radius or rig.goal_disc_radius):
+        raise ConfigError(
+            f"rendered_hindsight relabels the goal the views show, but the policy reads "
+            f"{list(cameras) or 'no camera'} on the {rig.name!r} rig, which draws no goal: use a rig that "
+            "draws it (workspace) or the goal camera, or give the goal as a vector (policy.goal_vector) "
+            "with HER (policy.her_ratio)"
+        )
+
+
 # Wrist camera in the gripper_link frame: +x points out along the fingers (down in the world, since
 # the gripper's orientation is fixed), so the camera sits behind the palm (-x) and slightly off-axis
 # (+z) so the palm mesh does not fill the view, looking along +x and back towards the fingers.

@@ -208,6 +208,23 @@ class O2OFetchEnv(gym.Env):
         self.state = FetchState.from_goal_obs(self.sim._get_obs())
         return self._observation()
 
+    def with_goal(
+        self, snapshots: list[dict[str, np.ndarray]], goal: np.ndarray | None = None
+    ) -> tuple[list[dict[str, Any]], np.ndarray]:
+        """An episode seen with another goal: the observations at its :meth:`snapshot` s (in order)
+        re-rendered with the goal at ``goal`` (None: where the episode's last snapshot has the block, HER's
+        "final" goal), marker, disc and goal camera moved with it, and the reward of each step toward it
+        (``len(snapshots) - 1`` of them). Leaves the env at the last snapshot with that goal."""
+        if goal is None:
+            self.restore(snapshots[-1])
+            goal = self.state.achieved_goal
+        observations, achieved = [], []
+        for snapshot in snapshots:
+            observations.append(self.restore({**snapshot, "goal": goal}))
+            achieved.append(self.state.achieved_goal)
+        goals = np.broadcast_to(goal, (len(snapshots) - 1, 3))
+        return observations, self.compute_reward(np.stack(achieved[1:]), goals)
+
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
         """The stock env's sparse reward for (batches of) goals: 0 within the success distance, -1 beyond
         (what hindsight relabelling recomputes)."""

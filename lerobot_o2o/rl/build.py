@@ -11,7 +11,7 @@ from typing import Any
 
 from lerobot.configs import PreTrainedConfig
 
-from lerobot_o2o.envs.cameras import check_views_hide_goal
+from lerobot_o2o.envs.cameras import check_views_hide_goal, check_views_show_goal
 from lerobot_o2o.envs.state import BLOCK_COLUMNS, GOAL_COLUMNS, GRIPPER_COLUMNS
 from lerobot_o2o.errors import ConfigError, InputNotFoundError, WeightsMismatchError
 from lerobot_o2o.policies.feature_config import STATE_KEYS
@@ -30,6 +30,8 @@ def select_inputs(cfg: TrainConfig, dataset) -> None:
 
     pcfg = cfg.policy
     features = dataset_to_policy_features(dataset.meta.features)
+    if cfg.rendered_hindsight:
+        check_views_show_goal(encoder_setting(pcfg, "cameras") if pcfg.uses_pixels else [], cfg.camera_rig)
     if pcfg.uses_pixels:
         keep = [f"observation.images.{c}" for c in encoder_setting(pcfg, "cameras")]
         missing = [k for k in keep if k not in features]

@@ -57,6 +57,9 @@ class TrainConfig:
     # critics learn (the actor and the targets stay), so the critic sees the policy's own states before the
     # actor follows its action-gradient. 0 = the paper.
     critic_warmup_steps: int = 0
+    # Deviation (off by default; for a goal seen only through the cameras, where HER has no goal vector to
+    # relabel): store each online episode again, re-rendered with its goal where the block ended (rl/rendered_hindsight.py).
+    rendered_hindsight: bool = False
     # Gradient updates per online env step (update-to-data ratio). 1 = the paper. The schedule's clock
     # online is N_off + env steps, so D_trans is a number of env steps whatever this is.
     updates_per_step: int = 1

@@ -50,6 +50,7 @@ def _episode_state(tr: Trainer) -> dict[str, Any] | None:
         "elapsed_steps": tr.collector.elapsed_steps,
         "frame": tr.current_frame,
         "from_demo": tr.episode_from_demo,
+        "trace": tr.trace.state_dict(),  # (rendered_hindsight: the episode so far, for its copy)
     }
 
 
@@ -102,6 +103,7 @@ def load_checkpoint(tr: Trainer, ckpt: Path | None = None) -> dict[str, list[Any
             ckpt,
         )
     tr.resumed_episode = state.get("episode")
+    tr.trace.load_state_dict((tr.resumed_episode or {}).get("trace"))
     if "train_stats" in state:  # (older checkpoints: the next eval row's train_* cover the resumed part)
         tr.train_stats.load_state_dict(state["train_stats"])
     log.info("resumed from %s at update %d, env step %d", ckpt, tr.t, tr.env_steps)
@@ -188,3 +190,12 @@ def record_provenance(path: Path, env_step: int) -> None:
     entry per process, so a resumed run says which code ran from which env step."""
     entries = json.loads(path.read_text()) if path.is_file() else []
     write_json(path, [*entries, {"from_env_step": env_step, **provenance()}])
+
+
+def plot_curve(tr: Trainer) -> Path:
+    """The run's learning curve (``learning_curve.png``) from its eval log."""
+    from lerobot_o2o.rl.curves import plot_learning_curve
+
+    title = f"{tr.policy.config.type} {tr.cfg.task}"
+    trans = getattr(tr.policy.config, "transition_steps", 0)
+    return plot_learning_curve(tr.evals.rows, tr.out / "learning_curve.png", title, trans)

@@ -28,10 +28,10 @@ from lerobot_o2o.rl import build, checkpoint, lifecycle
 from lerobot_o2o.rl.buffer import ReplayBuffer
 from lerobot_o2o.rl.collector import EnvProcess
 from lerobot_o2o.rl.config import DatasetConfig, EvalConfig, TrainConfig, resolved_config, torch_threads
-from lerobot_o2o.rl.curves import plot_learning_curve
 from lerobot_o2o.rl.demos import demo_starts, load_demos
 from lerobot_o2o.rl.eval_process import EvalProcess
 from lerobot_o2o.rl.evaluations import Evaluations
+from lerobot_o2o.rl.rendered_hindsight import EpisodeTrace
 from lerobot_o2o.rl.train_stats import TrainStats
 from lerobot_o2o.utils.io import write_json
 from lerobot_o2o.utils.run_lock import run_lock
@@ -90,7 +90,7 @@ def _train(cfg: TrainConfig) -> Path:
         trainer.run_online()
         lifecycle.save_checkpoint(trainer)
         final = lifecycle.save_final(trainer)
-        curve = trainer.plot()
+        curve = lifecycle.plot_curve(trainer)
         summary = lifecycle.write_summary(trainer, time.perf_counter() - start, started_at)
     finally:  # (a failed or interrupted run leaves no env or evaluation process behind)
         trainer.close()
@@ -121,7 +121,7 @@ class Trainer:
         self.featurizer = Featurizer(self.policy, self.preprocessor, cfg.num_crops, cfg.seed)
         self.optim_params = self.policy.get_optim_params()
         self.optimizer = self.policy.make_optimizer()
-        capacity = self.dataset.num_frames + cfg.online_steps + 1
+        capacity = self.dataset.num_frames + cfg.online_steps * (1 + cfg.rendered_hindsight) + 1
         f = self.featurizer
         self.buffer = ReplayBuffer(capacity, f.num_crops, f.feature_dim, f.state_dim, 4, *f.frame_spec())
 
@@ -143,6 +143,7 @@ class Trainer:
         self.current_frame: int | None = None  # the buffer frame of the online env's current observation
         self.resumed_episode: dict[str, Any] | None = None  # from a checkpoint, for run_online
         self.episode_from_demo = False  # whether the online episode in progress started from a demo state
+        self.trace = EpisodeTrace(cfg.rendered_hindsight)  # (off: a no-op)
 
     def load_demos(self) -> None:
         fit = self.cfg.init_from is None  # (a pretrained policy keeps the statistics it was trained with)
@@ -210,8 +211,10 @@ class Trainer:
                 nxt, batch = self._insert_frame(obs)
                 self.buffer.add_transition(current, action, reward, nxt, terminated)
                 current = nxt
+                self.trace.step(self.collector, action, terminated)
                 if terminated or truncated:
                     self.train_stats.add_episode(step_info["is_success"], self.episode_from_demo)
+                    self.trace.store(self.collector, self._insert_frame, self.buffer)
                     current, batch = self._insert_frame(self._start_episode())
                 self.current_frame = current
                 self.env_steps += 1
@@ -271,6 +274,7 @@ class Trainer:
         self.episode_from_demo = bool(self.demo_starts) and self.rng.random() < self.cfg.demo_reset_ratio
         if self.episode_from_demo:
             obs = self.collector.call("restore", self.demo_starts[self.rng.integers(len(self.demo_starts))])
+        self.trace.start(self.collector)
         return obs
 
     def _insert_frame(self, obs) -> tuple[int, dict[str, torch.Tensor]]:
@@ -289,11 +293,6 @@ class Trainer:
         """Evaluate the policy as it is now (``Evaluations.run``): its row, or None while it runs apart."""
         head = {"env_step": self.env_steps, "update": self.t, **self.policy.schedule_values(self.clock())}
         return self.evals.run(head, self.train_stats.row(), self.policy.state_dict, wait)
-
-    def plot(self) -> Path:
-        title = f"{self.policy.config.type} {self.cfg.task}"
-        trans = getattr(self.policy.config, "transition_steps", 0)
-        return plot_learning_curve(self.evals.rows, self.out / "learning_curve.png", title, trans)
 
     def close(self) -> None:
         self.collector.close()
