@@ -405,6 +405,14 @@ def test_the_actor_drives_lerobots_sac_as_lerobots_actor_does(rl, tmp_path, monk
     rows = [json.loads(r) for r in (Path(f"{tmp_path / 'run'}") / "eval.jsonl").read_text().splitlines()]
     assert [(r["env_step"], r["update"], r["episodes"]) for r in rows] == [(0, 7, 2), (60, 7, 2)]
 
+    # a learner without the plugin's shims sends no update count: one line, not a wait for ever
+    weights = learner.get_weights()
+    del weights["optimization_step"]
+    parameters.put(state_to_bytes(weights))
+    cfg.output_dir = tmp_path / "again"
+    with pytest.raises(SystemExit, match=r"carry no update count: start it with --policy\.discover_packages"):
+        act(cfg, Event(), parameters, Queue(), Queue())
+
 
 def test_the_sac_configs_normalisation_stats_are_its_demos_and_the_rest_lerobots_defaults():
     config = json.loads(SAC_CONFIG.read_text())

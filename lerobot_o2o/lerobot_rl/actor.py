@@ -136,6 +136,11 @@ def act(cfg, shutdown_event, parameters: Queue, transitions: Queue, interactions
         if item is None:
             return None
         weights = bytes_to_state_dict(item)
+        if UPDATES not in weights:  # (a learner started without the plugin: its shims are not installed)
+            sys.exit(
+                "actor: error: the learner's weights carry no update count: start it with "
+                "--policy.discover_packages_path=lerobot_policy_o2o"
+            )
         algorithm.load_weights(weights, device=cfg.policy.device)
         learner["updates"] = int(weights[UPDATES])
         logging.info("[ACTOR] weights of update %d loaded", learner["updates"])
