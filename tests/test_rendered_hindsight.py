@@ -100,8 +100,8 @@ def test_a_pixel_run_stores_each_online_episode_again_toward_its_final_goal(tmp_
     curl = CurlConfig(num_filters=4, feature_dim=16, updates=0)  # tiny and untrained: this tests plumbing
     save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
     cfg = small_config(tmp_path / "run", num_crops=1, env_process=False, rendered_hindsight=True)
-    cfg.eval.background, cfg.eval.every, cfg.eval.episodes = False, 70, 1
-    cfg.online_steps, cfg.checkpoint_every = 70, 60  # one whole episode, then 20 steps of the next
+    cfg.eval.background, cfg.eval.every, cfg.eval.episodes = False, 55, 1
+    cfg.online_steps, cfg.checkpoint_every = 55, 55  # one whole episode, then 5 steps of the next
     cfg.policy.offline_steps, cfg.policy.transition_steps = 5, 10
     cfg.policy.encoder_path = str(tmp_path / "encoder")
     trainer = Trainer(cfg)
@@ -111,7 +111,7 @@ def test_a_pixel_run_stores_each_online_episode_again_toward_its_final_goal(tmp_
         trainer.run_offline()
         trainer.run_online()
         buffer = trainer.buffer
-        assert buffer.size == demos + 70 + 50  # the 50-step episode twice, the unfinished one once
+        assert buffer.size == demos + 55 + 50  # the 50-step episode twice, the unfinished one once
         first, copy = slice(demos, demos + 50), slice(demos + 50, demos + 100)
         np.testing.assert_array_equal(buffer.actions[copy], buffer.actions[first])
         assert buffer.rewards[demos + 99] == 0.0  # the copy's last step reaches its goal, the gripper's end
@@ -119,8 +119,8 @@ def test_a_pixel_run_stores_each_online_episode_again_toward_its_final_goal(tmp_
             len(set(buffer.episode[copy])) == 1 and buffer.episode[demos + 50] != buffer.episode[demos + 49]
         )
         assert not buffer.is_demo[copy].any()
-        # the checkpoint at env step 60 (mid-episode) holds the next episode's trace: 11 observations so far
+        # the checkpoint at env step 55 (mid-episode) holds the next episode's trace: 6 observations so far
         trace = checkpoint.read(tmp_path / "run" / "checkpoint")["episode"]["trace"]
-        assert len(trace["snapshots"]) == 11 and len(trace["actions"]) == 10
+        assert len(trace["snapshots"]) == 6 and len(trace["actions"]) == 5
     finally:
         trainer.close()
