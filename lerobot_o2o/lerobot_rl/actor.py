@@ -222,24 +222,17 @@ class Acting:
 
     def make_env(self, env_cfg):
         """The env the policy reads: for this package's policies the one ``lerobot-o2o-train`` evaluates
-        them in; for others the ``o2o_fetch`` env as ``--env.*`` says, with its episode length."""
-        from gymnasium.wrappers import TimeLimit
+        them in; for others the ``o2o_fetch`` env as ``--env.*`` says (its gym id and kwargs, as LeRobot's
+        ``make_env`` builds it: with its episode length)."""
+        import gymnasium as gym
 
-        from lerobot_o2o.envs import O2OFetchEnv
         from lerobot_o2o.rl.evaluate import make_policy_env
 
         if self.ours:
             return make_policy_env(
                 env_cfg.task, self.policy.config, image_size=env_cfg.image_size, camera_rig=env_cfg.camera_rig
             )
-        env = O2OFetchEnv(
-            env_cfg.task,
-            cameras=env_cfg.cameras,
-            image_size=env_cfg.image_size,
-            obs_type=env_cfg.obs_type,
-            camera_rig=env_cfg.camera_rig,
-        )
-        return TimeLimit(env, env_cfg.episode_length)
+        return gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
 
     def transition_observation(self, observation: dict) -> dict:
         """An observation as the transitions carry it to the learner."""
