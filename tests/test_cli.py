@@ -103,3 +103,35 @@ def test_the_indexed_field_help_equals_draccus_own_for_every_field_a_parse_looks
             cls,
             name,
         )
+
+
+def test_quickstarts_background_part_logs_its_output_and_reports_a_crash_with_its_traceback(tmp_path, capsys):
+    # the main job's state part runs in a spawned process beside the pixel part; its output (Python's and
+    # the C level's) goes to a log; a crash there stops the job naming that log, the traceback inside
+    import operator
+
+    from lerobot_o2o.scripts.quickstart import Background, BackgroundFailed
+
+    log = tmp_path / "ok.log"
+    with Background(print, ("the state part's line",), log) as part:
+        part.wait()
+    assert log.read_text() == "the state part's line\n"
+
+    log = tmp_path / "crash.log"
+    with Background(operator.truediv, (1, 0), log) as part, pytest.raises(BackgroundFailed) as failed:
+        part.wait()
+    assert str(log) in str(failed.value) and "exit code 1" in str(failed.value)
+    assert "Traceback" in log.read_text() and "ZeroDivisionError" in log.read_text()
+    assert "ZeroDivisionError" in capsys.readouterr().err  # the log's last lines, shown with the error
+
+
+def test_quickstarts_background_part_stops_when_the_main_part_fails(tmp_path):
+    import time
+
+    from lerobot_o2o.scripts.quickstart import Background
+
+    start = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt), Background(time.sleep, (120,), tmp_path / "sleep.log") as part:
+        assert part.running()
+        raise KeyboardInterrupt  # as Ctrl-C or an error in the pixel part would
+    assert not part.running() and time.perf_counter() - start < 60

@@ -85,7 +85,11 @@ class Evaluations:
         write_eval_log(self.out, self.rows)
         if frames:
             _write_video(frames, self.out / "videos" / f"eval_{row['env_step']:07d}.mp4")
-        log.info("eval %s", row)
+        # one readable line: the per-episode list (20+ entries) is in eval.jsonl
+        log.info(
+            "eval %s",
+            {k: round(v, 4) if isinstance(v, float) else v for k, v in row.items() if k != "per_episode"},
+        )
         return row
 
     def close(self) -> None:

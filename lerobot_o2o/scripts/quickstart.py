@@ -11,13 +11,18 @@ and evaluate each with LeRobot. A few minutes on 2 CPU cores.
 3. **LeRobot's own evaluation.** ``lerobot-eval`` on each saved policy; its success rate is read from the
    ``eval_info.json`` it writes. The job fails if a policy does not work (below ``min_success``).
 
+On 2+ cores step 1 (with its ``lerobot-eval``) runs in a spawned process beside steps 2-3, its output in
+``output_dir/state.log``.
+
 Everything goes to ``output_dir``; an existing one is replaced only with ``--overwrite=true``.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,42 +65,28 @@ def run(cfg: QuickstartConfig) -> None:
                 f"{out} already exists: pass --overwrite=true to replace it, or another --output_dir"
             )
         shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    from lerobot_o2o.envs.configs import lerobot_env_args
-    from lerobot_o2o.rl.evaluate import run_lerobot_eval
-
-    steps = 4 if cfg.pixels else 2
-    print(f"[1/{steps}] O2O-TD3 from true state on {cfg.task} ({cfg.state_config})", flush=True)
-    runs = {
-        "state": _train(cfg, [f"--config_path={ROOT / cfg.state_config}"], out / "state", cfg.online_steps)
-    }
-    if cfg.pixels:
-        demos = _record_demos(cfg, out / "datasets")
-        print(f"[3/{steps}] O2O-TD3 from the cameras ({cfg.pixel_config}, {cfg.pixel_encoder})", flush=True)
-        runs["pixels"] = _train(
-            cfg,
-            [
-                f"--config_path={ROOT / cfg.pixel_config}",
-                f"--policy.encoder_path={ROOT / cfg.pixel_encoder}",
-                f"--dataset.root={demos}",
-            ],
-            out / "pixels",
-            cfg.pixel_online_steps,
-        )
-
-    print(f"[{steps}/{steps}] lerobot-eval on each policy ({cfg.eval_episodes} episodes)", flush=True)
-    scores = {}
-    for name, run_dir in runs.items():
-        policy = json.loads((run_dir / "policy" / "config.json").read_text())
-        overall = run_lerobot_eval(
-            run_dir / "policy",
-            cfg.task,
-            out / f"{name}_lerobot_eval",
-            cfg.eval_episodes,
-            cfg.seed,
-            lerobot_env_args(policy),
-        )
-        scores[name] = float(overall["pc_success"])
+    runs = {"state": out / "state"}
+    print(
+        f"[1/{3 if cfg.pixels else 1}] O2O-TD3 from true state on {cfg.task} ({cfg.state_config})", flush=True
+    )
+    # The state part (one core: its updates) runs beside the pixel part (demos, then a run whose env and
+    # evaluations have processes of their own), each with one torch thread: on 2 cores this hides the state
+    # part's minutes. One core: one after the other.
+    if cfg.pixels and (os.cpu_count() or 1) >= 2:
+        log = out / "state.log"
+        print(f"      in a process of its own, beside steps 2-3 (its output: {log})", flush=True)
+        with Background(_state_part, (cfg, 1), log) as state:
+            runs["pixels"] = _pixel_part(cfg)
+            if state.running():
+                print("      waiting for step 1", flush=True)
+            state.wait()
+    else:
+        _state_part(cfg)
+        if cfg.pixels:
+            runs["pixels"] = _pixel_part(cfg)
+    scores = {name: _score(out / f"{name}_lerobot_eval") for name in runs}
 
     print(f"\nquickstart done in {time.perf_counter() - start:.0f} s")
     for name, run_dir in runs.items():
@@ -114,6 +105,95 @@ def run(cfg: QuickstartConfig) -> None:
                 for name, score in failed.items()
             )
         )
+
+
+def _state_part(cfg: QuickstartConfig, torch_threads: int = 0) -> None:
+    """Step 1: the shipped state recipe with the cut online budget, then ``lerobot-eval`` on its policy."""
+    args = [f"--config_path={ROOT / cfg.state_config}", f"--torch_threads={torch_threads}"]
+    run_dir = _train(cfg, args, Path(cfg.output_dir) / "state", cfg.online_steps)
+    print(f"      lerobot-eval on the state policy ({cfg.eval_episodes} episodes)", flush=True)
+    _lerobot_eval(cfg, "state", run_dir)
+
+
+def _pixel_part(cfg: QuickstartConfig) -> Path:
+    """Steps 2-3: the pixel recipe's demos, the recipe with the cut online budget, ``lerobot-eval``."""
+    out = Path(cfg.output_dir)
+    demos = _record_demos(cfg, out / "datasets")
+    print(f"[3/3] O2O-TD3 from the cameras ({cfg.pixel_config}, {cfg.pixel_encoder})", flush=True)
+    args = [
+        f"--config_path={ROOT / cfg.pixel_config}",
+        f"--policy.encoder_path={ROOT / cfg.pixel_encoder}",
+        f"--dataset.root={demos}",
+    ]
+    run_dir = _train(cfg, args, out / "pixels", cfg.pixel_online_steps)
+    print(f"      lerobot-eval on the pixel policy ({cfg.eval_episodes} episodes)", flush=True)
+    _lerobot_eval(cfg, "pixels", run_dir)
+    return run_dir
+
+
+def _lerobot_eval(cfg: QuickstartConfig, name: str, run_dir: Path) -> None:
+    from lerobot_o2o.envs.configs import lerobot_env_args
+    from lerobot_o2o.rl.evaluate import run_lerobot_eval
+
+    policy = json.loads((run_dir / "policy" / "config.json").read_text())
+    out = Path(cfg.output_dir) / f"{name}_lerobot_eval"
+    run_lerobot_eval(run_dir / "policy", cfg.task, out, cfg.eval_episodes, cfg.seed, lerobot_env_args(policy))
+
+
+def _score(eval_dir: Path) -> float:
+    """``pc_success`` of the ``eval_info.json`` that ``lerobot-eval`` wrote."""
+    return float(json.loads((eval_dir / "eval_info.json").read_text())["overall"]["pc_success"])
+
+
+class Background:
+    """``target(*args)`` in a spawned process whose stdout and stderr go to ``log``; ``wait()`` raises
+    :class:`BackgroundFailed` (naming the log, which holds the traceback) if it did not end cleanly. Used as a
+    context manager: leaving the block early (an error, Ctrl-C) stops the process, so none outlives the job."""
+
+    def __init__(self, target, args: tuple, log: Path):
+        import multiprocessing
+
+        self.log = Path(log)
+        self._process = multiprocessing.get_context("spawn").Process(
+            target=_logged, args=(target, args, str(self.log)), daemon=True
+        )
+
+    def __enter__(self) -> Background:
+        self._process.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
+
+    def running(self) -> bool:
+        return self._process.is_alive()
+
+    def wait(self) -> None:
+        self._process.join()
+        if self._process.exitcode != 0:
+            tail = self.log.read_text(errors="replace").splitlines()[-15:] if self.log.exists() else []
+            print("\n".join(tail), file=sys.stderr)
+            raise BackgroundFailed(
+                f"the process beside the main one ended with exit code {self._process.exitcode}: "
+                f"its output and traceback are in {self.log} (last lines above)"
+            )
+
+
+class BackgroundFailed(RuntimeError):
+    """A background part of the job crashed: a bug, reported with where its traceback is."""
+
+
+def _logged(target, args: tuple, log: str) -> None:
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)  # the C level too (MuJoCo, torch), not only Python's streams
+    os.dup2(fd, 2)
+    os.close(fd)
+    # open for the process's life: multiprocessing prints a crash's traceback to stderr after the target
+    sys.stdout = open(1, "w", buffering=1, closefd=False)  # noqa: SIM115
+    sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
+    target(*args)
 
 
 class QuickstartFailed(O2OError):
@@ -155,7 +235,7 @@ def _record_demos(cfg: QuickstartConfig, root: Path) -> Path:
         record_cli.RecordConfig, config_path=ROOT / cfg.pixel_demos, args=[f"--seed={cfg.seed}"]
     )
     rcfg.dataset.root = str(root / Path(rcfg.dataset.root).name)
-    print(f"[2/4] {rcfg.num_episodes} expert demos at {rcfg.image_size} px for the pixel recipe", flush=True)
+    print(f"[2/3] {rcfg.num_episodes} expert demos at {rcfg.image_size} px for the pixel recipe", flush=True)
     record_cli.run(rcfg)
     return Path(rcfg.dataset.root)
 
