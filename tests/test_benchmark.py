@@ -5,7 +5,7 @@ import math
 from pathlib import Path
 
 import pytest
-from policy_helpers import run_lerobot_eval
+from policy_helpers import lerobot_eval_in_process
 from run_lock_helpers import held_by_another_process
 
 from lerobot_o2o.bench.cells import compose, load_method, methods
@@ -349,9 +349,14 @@ def test_the_privileged_critic_reads_the_true_goal_and_the_actor_acts_without_it
     torch.testing.assert_close(policy.act(features), policy.act(moved))
 
     # lerobot-eval on the env's default observation (pixels and agent_pos, no true state) runs the policy
-    run_lerobot_eval(
-        tmp_path / "runs" / "reach" / "o2o_privileged_critic" / "seed0" / "policy", tmp_path / "eval", 1
+    overall = lerobot_eval_in_process(
+        tmp_path / "runs" / "reach" / "o2o_privileged_critic" / "seed0" / "policy",
+        "reach",
+        tmp_path / "eval",
+        1,
+        0,
     )
+    assert overall["n_episodes"] == 1
 
 
 def test_the_privileged_critic_is_refused_where_it_means_nothing():
