@@ -1,8 +1,6 @@
 """Recording expert episodes into LeRobot datasets: round trip, metadata, overwrite and interruption safety."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -178,17 +176,17 @@ def test_small_frames_pretrain_an_encoder_that_crops_less(reach_dataset, tmp_pat
     assert features.shape == (1, 32) and torch.isfinite(features).all()  # the three views stacked
 
 
-@pytest.mark.slow
-def test_cli_refuses_an_existing_folder_before_rendering(tmp_path):
+def test_cli_refuses_an_existing_folder_before_rendering(tmp_path, monkeypatch, capsys):
+    # the command's entry point, as the installed command calls it (its own start-up: tests/test_cli.py)
+    def no_recording(*args, **kwargs):
+        raise AssertionError("recording started before the folder was checked")
+
+    monkeypatch.setattr(rec, "record", no_recording)
     (tmp_path / "x").mkdir()
-    proc = subprocess.run(
-        [sys.executable, "-m", "lerobot_o2o.scripts.record", f"--dataset.root={tmp_path / 'x'}"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines()[-1] == (
+    with pytest.raises(SystemExit) as exit_info:
+        record_cli.main([f"--dataset.root={tmp_path / 'x'}"])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
         f"lerobot-o2o-record: error: dataset folder {tmp_path / 'x'} already exists: "
         "pass --overwrite=true to replace it, or choose another --dataset.root"
     )

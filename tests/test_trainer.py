@@ -162,11 +162,11 @@ def test_torch_threads_auto_follows_omp_num_threads_else_the_idle_cores_from_sta
 
 
 @pytest.mark.slow
-def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(tmp_path):
+def test_extend_continues_a_finished_run_to_a_larger_budget_and_only_grows_it(smoke_run, tmp_path):
     from lerobot_o2o.rl.trainer import train
 
+    shutil.copytree(smoke_run, tmp_path / "run")  # a finished 60-step run of small_config
     cfg = small_config(tmp_path / "run")
-    train(cfg)
     cfg.online_steps, cfg.extend = 90, True
     out = train(cfg)
     rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
