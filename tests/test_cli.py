@@ -135,3 +135,19 @@ def test_quickstarts_background_part_stops_when_the_main_part_fails(tmp_path):
         assert part.running()
         raise KeyboardInterrupt  # as Ctrl-C or an error in the pixel part would
     assert not part.running() and time.perf_counter() - start < 60
+
+
+def test_quickstarts_background_part_gives_bad_input_as_its_one_line(tmp_path):
+    # an O2OError in the background part (bad input, not a bug) comes back as that one line
+    from lerobot_o2o.errors import InputNotFoundError, O2OError
+    from lerobot_o2o.scripts.quickstart import Background
+
+    refuse = InputNotFoundError("dataset folder 'x' does not exist: pass --dataset.root")
+    with Background(_raise, (refuse,), tmp_path / "bad.log") as part, pytest.raises(O2OError) as refused:
+        part.wait()
+    assert str(refused.value) == "dataset folder 'x' does not exist: pass --dataset.root"
+    assert "Traceback" not in (tmp_path / "bad.log").read_text()
+
+
+def _raise(error: BaseException) -> None:
+    raise error

@@ -147,7 +147,8 @@ def _score(eval_dir: Path) -> float:
 
 class Background:
     """``target(*args)`` in a spawned process whose stdout and stderr go to ``log``; ``wait()`` raises
-    :class:`BackgroundFailed` (naming the log, which holds the traceback) if it did not end cleanly. Used as a
+    :class:`BackgroundFailed` (naming the log, which holds the traceback) if it did not end cleanly, or for
+    bad input (an :class:`O2OError` there) that error's one line as an ``O2OError`` here. Used as a
     context manager: leaving the block early (an error, Ctrl-C) stops the process, so none outlives the job."""
 
     def __init__(self, target, args: tuple, log: Path):
@@ -172,6 +173,8 @@ class Background:
 
     def wait(self) -> None:
         self._process.join()
+        if self._process.exitcode == BAD_INPUT:  # one line, as the command gives bad input in this process
+            raise O2OError(self.log.read_text(errors="replace").strip().splitlines()[-1])
         if self._process.exitcode != 0:
             tail = self.log.read_text(errors="replace").splitlines()[-15:] if self.log.exists() else []
             print("\n".join(tail), file=sys.stderr)
@@ -179,6 +182,9 @@ class Background:
                 f"the process beside the main one ended with exit code {self._process.exitcode}: "
                 f"its output and traceback are in {self.log} (last lines above)"
             )
+
+
+BAD_INPUT = 2  # a background part's exit status for an O2OError (any other failure is a bug)
 
 
 class BackgroundFailed(RuntimeError):
@@ -193,7 +199,11 @@ def _logged(target, args: tuple, log: str) -> None:
     # open for the process's life: multiprocessing prints a crash's traceback to stderr after the target
     sys.stdout = open(1, "w", buffering=1, closefd=False)  # noqa: SIM115
     sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
-    target(*args)
+    try:
+        target(*args)
+    except O2OError as e:  # bad input: its one line, last in the log, for the main process to show
+        print(e, file=sys.stderr, flush=True)
+        sys.exit(BAD_INPUT)
 
 
 class QuickstartFailed(O2OError):
