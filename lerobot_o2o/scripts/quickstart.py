@@ -86,7 +86,7 @@ def run(cfg: QuickstartConfig) -> None:
         _state_part(cfg)
         if cfg.pixels:
             runs["pixels"] = _pixel_part(cfg)
-    scores = {name: _score(out / f"{name}_lerobot_eval") for name in runs}
+    scores = {name: _score(_eval_dir(cfg, name)) for name in runs}
 
     print(f"\nquickstart done in {time.perf_counter() - start:.0f} s")
     for name, run_dir in runs.items():
@@ -95,7 +95,7 @@ def run(cfg: QuickstartConfig) -> None:
         print(f"    lerobot-eval ({cfg.eval_episodes} episodes): {scores[name]:.0f}% success")
         print(f"    policy (LeRobot format): {run_dir / 'policy'}")
         print(f"    eval log and curve: {run_dir / 'eval.csv'}, {run_dir / 'learning_curve.png'}")
-        print(f"    lerobot-eval videos: {out / f'{name}_lerobot_eval' / 'videos'}")
+        print(f"    lerobot-eval videos: {_eval_dir(cfg, name) / 'videos'}")
     failed = {name: score for name, score in scores.items() if score < cfg.min_success}
     if failed:
         raise QuickstartFailed(
@@ -136,8 +136,13 @@ def _lerobot_eval(cfg: QuickstartConfig, name: str, run_dir: Path) -> None:
     from lerobot_o2o.rl.evaluate import run_lerobot_eval
 
     policy = json.loads((run_dir / "policy" / "config.json").read_text())
-    out = Path(cfg.output_dir) / f"{name}_lerobot_eval"
+    out = _eval_dir(cfg, name)
     run_lerobot_eval(run_dir / "policy", cfg.task, out, cfg.eval_episodes, cfg.seed, lerobot_env_args(policy))
+
+
+def _eval_dir(cfg: QuickstartConfig, name: str) -> Path:
+    """Where ``lerobot-eval`` writes its output for the ``name`` ("state", "pixels") policy."""
+    return Path(cfg.output_dir) / f"{name}_lerobot_eval"
 
 
 def _score(eval_dir: Path) -> float:
