@@ -216,3 +216,17 @@ def test_pixels_from_another_camera_rig_are_refused(tmp_path, capsys):
         tmp_path / "run",
         "the encoder was pretrained on frames of the 'paper' camera rig",
     )
+
+
+@pytest.mark.slow
+def test_a_folder_opened_again_unchanged_is_not_read_again_and_a_changed_one_is(tmp_path):
+    from lerobot_o2o.data.load import open_dataset
+
+    root = tmp_path / "reach"
+    shutil.copytree(ROOT / "datasets" / "reach_expert", root)
+    first = open_dataset(None, root)
+    assert open_dataset(None, root) is first  # (LeRobot's metadata read costs ~1 s)
+    info = root / "meta" / "info.json"
+    info.write_text(info.read_text() + "\n")  # re-recorded, re-downloaded: the files change
+    again = open_dataset(None, root)
+    assert again is not first and again.num_frames == first.num_frames

@@ -23,10 +23,31 @@ def open_dataset(repo_id: str | None, root: str | Path | None, revision: str | N
 
     if repo_id is None and root is None:
         raise ConfigError("no dataset given: pass --dataset.root=<folder> and/or --dataset.repo_id=<ns/name>")
-    if root is not None:
-        root = Path(root).expanduser()
-        check_local_dataset(root)
-    return LeRobotDataset(repo_id or f"local/{root.name}", root=root, revision=revision, video_backend="pyav")
+    if root is None:
+        return LeRobotDataset(repo_id, revision=revision, video_backend="pyav")
+    root = Path(root).expanduser()
+    check_local_dataset(root)
+    key = (repo_id, str(root.resolve()), revision, _fingerprint(root))
+    if key not in _OPENED:
+        _OPENED[key] = LeRobotDataset(
+            repo_id or f"local/{root.name}", root=root, revision=revision, video_backend="pyav"
+        )
+        while len(_OPENED) > 4:  # the oldest goes
+            del _OPENED[next(iter(_OPENED))]
+    return _OPENED[key]
+
+
+# Opening a local dataset costs ~1 s (LeRobot reads its episode metadata through `datasets`, column by
+# column): a process that opens the same unchanged folder again (runs of a sweep, an evaluation beside a
+# training run, the tests) gets the dataset it opened before. Readers never modify it.
+_OPENED: dict[tuple, object] = {}
+
+
+def _fingerprint(root: Path) -> tuple:
+    """Every file of the dataset with its size and modification time: a re-recorded, re-downloaded or
+    damaged dataset is opened anew."""
+    files = sorted(p for p in root.rglob("*") if p.is_file())
+    return tuple((str(p.relative_to(root)), p.stat().st_size, p.stat().st_mtime_ns) for p in files)
 
 
 def check_local_dataset(root: Path) -> None:
