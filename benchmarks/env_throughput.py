@@ -1,6 +1,7 @@
 """Collection ceiling: env steps/s with the three cameras (1 and 2 workers) and ms per rendered view.
 
     python benchmarks/env_throughput.py [--steps 600] [--out benchmarks/results/env_throughput.json]
+    python benchmarks/env_throughput.py --part renderers [--envs 20]  # making an evaluation's pixel envs
 
 Random actions, episodes reset on truncation (resets included in the timing). Later throughput goals
 (online RL env steps/s) are expressed against the numbers this prints.
@@ -78,12 +79,55 @@ def ms_per_view(task: str, image_size: int, multisampling: bool, repeats: int = 
     return out
 
 
+def renderers(task: str, envs: int) -> dict[str, float]:
+    """Seconds to make ``envs`` pixel envs and render each one's first view (an evaluation keeps one env per
+    episode), their renderers sharing this process's GL context as the env makes them, against a
+    ``mujoco.Renderer`` (a GL context of its own) for each of the same models."""
+    import mujoco
+
+    made = [O2OFetchEnv(task, image_size=64) for _ in range(envs)]
+    start = time.perf_counter()
+    for seed, env in enumerate(made):
+        env.reset(seed=seed)  # (renders the observed views: the env's renderer is made here)
+    shared = time.perf_counter() - start
+    start = time.perf_counter()
+    for env in made:
+        with mujoco.Renderer(env.sim.model, 64, 64) as own:
+            own.update_scene(env.sim.data, camera=0)
+            own.render()
+    own_contexts = time.perf_counter() - start
+    for env in made:
+        env.close()
+    return {"task": task, "envs": envs, "shared_context_s": shared, "own_contexts_s": own_contexts}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--part", choices=["steps", "renderers"], default="steps")
     parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--envs", type=int, default=20, help="--part renderers: envs made in one process")
     parser.add_argument("--tasks", nargs="+", default=["reach", "pick_and_place"])
-    parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="default benchmarks/results/env_throughput.json (--part renderers: renderers.json)",
+    )
     args = parser.parse_args()
+    if args.part == "renderers":
+        from lerobot_o2o.utils.io import write_json
+
+        O2OFetchEnv("reach", image_size=64).reset(seed=0)  # imports and the process's GL context, untimed
+        rows = [renderers(task, args.envs) for task in args.tasks]
+        for r in rows:
+            print(
+                f"{r['task']}: {r['envs']} pixel envs made and first rendered in {r['shared_context_s']:.1f} s "
+                f"(renderers in one GL context); {r['own_contexts_s']:.1f} s with a GL context each"
+            )
+        out = Path(args.out or "benchmarks/results/renderers.json")
+        machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+        write_json(out, {"machine": machine, "mujoco_gl": os.environ["MUJOCO_GL"], "rows": rows})
+        return
+    args.out = args.out or "benchmarks/results/env_throughput.json"
 
     rows = []
     for task in args.tasks:

@@ -155,6 +155,30 @@ def test_registered_gym_ids_pass_the_env_checker_and_time_limit():
     env.close()
 
 
+@pytest.mark.slow
+def test_envs_rendering_in_one_shared_gl_context_draw_what_their_own_contexts_draw():
+    import mujoco
+
+    from lerobot_o2o.envs import rendering
+
+    envs = [O2OFetchEnv(task, image_size=SIZE) for task in ("reach", "push", "pick_and_place")]
+    for seed, env in enumerate(envs):
+        env.reset(seed=seed)
+    # interleaved across envs (each draws into its own buffer in the one context) ...
+    shared = [[env.render_camera(c) for env in envs] for c in CAMERA_NAMES]
+    assert all(env._renderer._gl_context is rendering._context[1] for env in envs)
+    # ... as mujoco.Renderer draws them, each in a GL context of its own
+    for k, env in enumerate(envs):
+        with mujoco.Renderer(env.sim.model, SIZE, SIZE) as own:
+            for c, row in zip(CAMERA_NAMES, shared, strict=True):
+                own.update_scene(env.sim.data, camera=env._camera_ids[c])
+                np.testing.assert_array_equal(own.render(), row[k])
+    envs[0].close()  # closing one env leaves the others drawing
+    np.testing.assert_array_equal(envs[1].render_camera("global"), shared[0][1])
+    for env in envs[1:]:
+        env.close()
+
+
 def _make_reach():
     # a module-level function: picklable for the spawned worker, which imports this module (and so
     # lerobot_o2o, registering the gym id) to unpickle it

@@ -34,6 +34,7 @@ from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
 from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
 
 from lerobot_o2o.envs import cameras as cams
+from lerobot_o2o.envs.rendering import SharedContextRenderer
 from lerobot_o2o.envs.state import FetchState, environment_state_names
 
 MAX_EPISODE_STEPS = 50  # the stock Fetch horizon (2 s at 25 Hz)
@@ -153,7 +154,7 @@ class O2OFetchEnv(gym.Env):
         self.task_description = self.task_spec.description
 
         self.sim = _RIGGED[task](image_size=image_size, multisampling=multisampling, camera_rig=self.rig)
-        self._renderer: mujoco.Renderer | None = None  # made lazily: no GL context before a fork
+        self._renderer: SharedContextRenderer | None = None  # made lazily: no GL context before a fork
         self._camera_ids = {c: cams.camera_id(self.sim.model, c) for c in cams.CAMERA_NAMES}
 
         agent_pos = spaces.Box(-np.inf, np.inf, (10,), dtype=np.float32)
@@ -254,7 +255,7 @@ class O2OFetchEnv(gym.Env):
     def render_camera(self, camera: str) -> np.ndarray:
         """Render one camera (any of the three, observed or not) as uint8 (H, W, 3)."""
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.sim.model, self.image_size, self.image_size)
+            self._renderer = SharedContextRenderer(self.sim.model, self.image_size, self.image_size)
             # Freed at exit even if close() is never called (else EGL errors print at interpreter teardown).
             weakref.finalize(self, self._renderer.close)
         self.refresh_kinematics()

@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from lerobot_o2o.envs.cameras import GOAL_DISC
+from lerobot_o2o.envs.rendering import SharedContextRenderer
 
 OBJECTS = ("block", "goal", "goal_sphere", "gripper")
 
@@ -24,7 +25,7 @@ class Visibility:
         self.env = env.unwrapped
         model = self.env.sim.model
         size = self.env.image_size
-        self._renderer = mujoco.Renderer(model, size, size)
+        self._renderer = SharedContextRenderer(model, size, size)
         self._renderer.enable_segmentation_rendering()
         geom = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i): i for i in range(model.ngeom)}
         self._block = geom.get("object0", -1)
