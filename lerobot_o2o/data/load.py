@@ -16,6 +16,11 @@ from lerobot_o2o.data.record import RECORDING_INFO
 from lerobot_o2o.envs import TASKS
 from lerobot_o2o.errors import ConfigError, InputNotFoundError
 
+# Opening a local dataset costs ~1 s (LeRobot reads its episode metadata through `datasets`, column by
+# column): a process that opens the same unchanged folder again (the runs of a sweep, the tests) gets the
+# dataset it opened before. Readers never modify it.
+_OPENED: dict[tuple, object] = {}
+
 
 def open_dataset(repo_id: str | None, root: str | Path | None, revision: str | None = None):
     """A ``LeRobotDataset`` from a local ``root`` (which must hold one) or, with no root, the Hub."""
@@ -32,15 +37,9 @@ def open_dataset(repo_id: str | None, root: str | Path | None, revision: str | N
         _OPENED[key] = LeRobotDataset(
             repo_id or f"local/{root.name}", root=root, revision=revision, video_backend="pyav"
         )
-        while len(_OPENED) > 4:  # the oldest goes
+        while len(_OPENED) > 4:  # the first opened goes
             del _OPENED[next(iter(_OPENED))]
     return _OPENED[key]
-
-
-# Opening a local dataset costs ~1 s (LeRobot reads its episode metadata through `datasets`, column by
-# column): a process that opens the same unchanged folder again (runs of a sweep, an evaluation beside a
-# training run, the tests) gets the dataset it opened before. Readers never modify it.
-_OPENED: dict[tuple, object] = {}
 
 
 def _fingerprint(root: Path) -> tuple:

@@ -1,10 +1,11 @@
 """MuJoCo renderers that share one GL context per process.
 
 ``mujoco.Renderer`` makes a GL context of its own, and the first MuJoCo render context made in a fresh GL
-context costs ~0.6 s here (software GL) against ~0.2 s for each further one in the same GL context. A
-process renders many envs (an evaluation keeps one env per episode: 20), so every renderer of a process
-is made in one GL context; each keeps its own render context and offscreen buffer, and draws the same
-pixels as a ``mujoco.Renderer`` (tests/test_envs.py).
+context costs ~0.6–0.9 s with Mesa's software GL against ~0.25 s for each further one in the same GL
+context (``benchmarks/env_throughput.py --part renderers``). A process renders many envs (an evaluation
+keeps one env per episode: 20), so every renderer of a process is made in one GL context; each keeps its
+own render context and offscreen buffer, and draws the same pixels as a ``mujoco.Renderer``
+(tests/test_envs.py).
 
 The context is made at the first render, so a process that forks before rendering hands none to its
 children, and a forked child makes its own. It is freed at exit, after the renderers made in it.
