@@ -23,6 +23,7 @@ import numpy as np
 
 import lerobot_o2o
 from lerobot_o2o.envs import CAMERA_NAMES, O2OFetchEnv, gym_id
+from lerobot_o2o.utils.io import write_json
 
 
 def steps_per_second_single(task: str, steps: int, **kwargs) -> float:
@@ -101,6 +102,10 @@ def renderers(task: str, envs: int) -> dict[str, float]:
     return {"task": task, "envs": envs, "shared_context_s": shared, "own_contexts_s": own_contexts}
 
 
+def _machine() -> str:
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=["steps", "renderers"], default="steps")
@@ -114,8 +119,6 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.part == "renderers":
-        from lerobot_o2o.utils.io import write_json
-
         O2OFetchEnv("reach", image_size=64).reset(seed=0)  # imports and the process's GL context, untimed
         rows = [renderers(task, args.envs) for task in args.tasks]
         for r in rows:
@@ -124,8 +127,7 @@ def main() -> None:
                 f"(renderers in one GL context); {r['own_contexts_s']:.1f} s with a GL context each"
             )
         out = Path(args.out or "benchmarks/results/renderers.json")
-        machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
-        write_json(out, {"machine": machine, "mujoco_gl": os.environ["MUJOCO_GL"], "rows": rows})
+        write_json(out, {"machine": _machine(), "mujoco_gl": os.environ["MUJOCO_GL"], "rows": rows})
         return
     args.out = args.out or "benchmarks/results/env_throughput.json"
 
@@ -144,15 +146,13 @@ def main() -> None:
         rows.append({"task": task, "obs_type": "state", "steps_per_s_1_worker": physics})
 
     result = {
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "machine": _machine(),
         "mujoco_gl": os.environ["MUJOCO_GL"],
         "lerobot_o2o": lerobot_o2o.__version__,
         "steps": args.steps,
         "rows": rows,
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    from lerobot_o2o.utils.io import write_json
-
     write_json(Path(args.out), result)
 
     print(

@@ -45,8 +45,8 @@ def open_dataset(repo_id: str | None, root: str | Path | None, revision: str | N
 def _fingerprint(root: Path) -> tuple:
     """Every file of the dataset with its size and modification time: a re-recorded, re-downloaded or
     damaged dataset is opened anew."""
-    files = sorted(p for p in root.rglob("*") if p.is_file())
-    return tuple((str(p.relative_to(root)), p.stat().st_size, p.stat().st_mtime_ns) for p in files)
+    stats = ((p, p.stat()) for p in sorted(root.rglob("*")) if p.is_file())
+    return tuple((str(p.relative_to(root)), st.st_size, st.st_mtime_ns) for p, st in stats)
 
 
 def check_local_dataset(root: Path) -> None:

@@ -20,7 +20,6 @@ achieved goal within 5 cm of the goal). Rewards are the stock sparse rewards: 0 
 
 from __future__ import annotations
 
-import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -255,9 +254,8 @@ class O2OFetchEnv(gym.Env):
     def render_camera(self, camera: str) -> np.ndarray:
         """Render one camera (any of the three, observed or not) as uint8 (H, W, 3)."""
         if self._renderer is None:
+            # (freed at exit even if close() is never called: lerobot_o2o/envs/rendering.py)
             self._renderer = SharedContextRenderer(self.sim.model, self.image_size, self.image_size)
-            # Freed at exit even if close() is never called (else EGL errors print at interpreter teardown).
-            weakref.finalize(self, self._renderer.close)
         self.refresh_kinematics()
         self._renderer.update_scene(self.sim.data, camera=self._camera_ids[camera])
         return self._renderer.render()
