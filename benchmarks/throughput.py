@@ -14,6 +14,8 @@ end-to-end env steps/s and updates/s of short pixel training runs of O2O-TD3 and
         --dataset outputs/datasets/reach_expert_64   # pixel runs end to end against their render ceiling
     python benchmarks/throughput.py --part pixel_recipe --online_steps 10000  # the shipped pixel recipe's
         # online phase with evaluations in the background and in the trainer (its encoder: method.md)
+    python benchmarks/throughput.py --part pixel_update --task pick_and_place  # an update of the PickAndPlace
+        # pixel recipe, the frozen encoder's features kept per frame or computed at every update
 
 The batch: 256 (O2O-TD3's batch size) transitions of 266-d features (the frozen 256-d CURL output + the
 10-d robot state), 4-d actions. LeRobot's SAC (``lerobot.rl.algorithms.sac.SACAlgorithm`` with a
@@ -188,6 +190,38 @@ def state_recipe(task: str, online_steps: int, repeats: int) -> dict:
         "ms_per_online_step": round(1000 * online / online_steps, 2),
         "seconds_per_evaluation_of_20_episodes": round(evaluation, 2),
         "torch_threads": torch.get_num_threads(),
+    }
+
+
+def pixel_recipe_update(repeats: int, task: str = "pick_and_place") -> dict:
+    """ms per update of the shipped pixel recipe (configs/recipes/<task>_pixels.json: the encoder fine-tuned,
+    the anchor and IBRL's second actor on the frozen end-of-offline encoder) in its hand-over, on the demo
+    buffer: with the frozen encoder's features kept per frame by the buffer (``ReplayBuffer.cache_frames``,
+    what the trainer does) and computed at every update instead."""
+    import draccus
+
+    from lerobot_o2o.rl.trainer import TrainConfig, Trainer
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        config = ROOT / "configs" / "recipes" / f"{task}_pixels.json"
+        args = [f"--output_dir={tmp}/run", "--env_process=false", "--eval.background=false"]
+        trainer = Trainer(draccus.parse(TrainConfig, str(config), args=[*args, "--eval.episodes=1"]))
+        trainer.load_demos()
+        t = trainer.policy.config.offline_steps + trainer.policy.config.transition_steps // 2
+        kept = trainer.buffer.cache_frames
+        for name, cache in (("computed_every_update", lambda encode: None), ("kept_per_frame", kept)):
+            trainer.buffer.cache_frames = cache
+            out[name] = round(_time(lambda: trainer.update(t), repeats, warmup=3), 1)
+            print(f"{name}: {out[name]} ms/update", flush=True)
+        cached = trainer.buffer.num_cached
+        trainer.close()
+    return {
+        "ms_per_update": out,
+        "frames_kept": cached,
+        "config": str(config.relative_to(ROOT)),
+        "batch": trainer.cfg.batch_size,
+        "threads": torch.get_num_threads(),
     }
 
 
@@ -473,6 +507,7 @@ def main() -> None:
             "encoder_cost",
             "collection",
             "pixel_recipe",
+            "pixel_update",
             "all",
         ],
         default="all",
@@ -544,6 +579,8 @@ def main() -> None:
         result["collection_reach"] = collection(args.online_steps, encoders, datasets, args.threads)
     if args.part == "pixel_recipe":  # ~10 min at 10k steps; the recipe's encoder and demos (method.md)
         result["pixel_recipe_run_reach_background_eval"] = pixel_recipe(args.online_steps)
+    if args.part == "pixel_update":  # ~2 min
+        result[f"pixel_recipe_update_{args.task}"] = pixel_recipe_update(max(args.repeats // 4, 5), args.task)
     if args.part == "precision":  # ~1 min
         result["encoder_precision"] = precision_benchmark(max(args.repeats // 20, 3), args.encoder)
     if args.part == "encoder_cost":  # ~1 min

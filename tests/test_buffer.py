@@ -114,6 +114,49 @@ def test_stored_encoder_inputs_follow_their_frames_and_must_match_on_resume():
     assert (again.frames[:5] == buf.frames[:5]).all()
 
 
+def test_a_fixed_function_of_each_stored_frame_is_computed_once_and_follows_its_frame_and_checkpoint():
+    buf = ReplayBuffer(
+        capacity=6, num_crops=1, feature_dim=0, state_dim=1, action_dim=4, frame_shape=(2, 3, 3)
+    )
+    seen = []
+
+    def encode(frames):  # a frame's features: (its number, its number squared)
+        seen.append(len(frames))
+        number = frames[:, 0, 0, 0].float()
+        return torch.stack([number, number**2], dim=-1)
+
+    prev = buf.add_frame(np.zeros((1, 0)), np.zeros(1), np.zeros((2, 3, 3)))
+    for i in range(6):
+        if i == 3:  # the first call covers the frames stored so far, in chunks; nothing before it is kept
+            assert buf.sample(8, np.random.default_rng(0)).obs_cached is None
+            buf.cache_frames(None)  # (a policy with nothing to keep)
+            assert buf.num_cached == 0
+            buf.cache_frames(encode, chunk=3)
+            assert seen == [3, 1] and buf.num_cached == 4
+        nxt = buf.add_frame(np.zeros((1, 0)), np.full(1, i + 1), np.full((2, 3, 3), i + 1))
+        buf.add_transition(prev, np.zeros(4), -1.0, nxt, False)
+        prev = nxt
+    assert buf.sample(8, np.random.default_rng(0)).obs_cached is None  # frames 4-6 have none yet
+    buf.cache_frames(encode)
+    buf.cache_frames(encode)  # each frame goes through once
+    assert seen == [3, 1, 3]
+    b = buf.sample(64, np.random.default_rng(0), n_step=2)
+    assert b.obs_cached.dtype == torch.float32
+    for cached, state in ((b.obs_cached, b.obs), (b.next_cached, b.next_obs)):  # next: the n-step frame
+        torch.testing.assert_close(cached, torch.cat([state, state**2], dim=-1), rtol=0, atol=0)
+    again = ReplayBuffer(
+        capacity=6, num_crops=1, feature_dim=0, state_dim=1, action_dim=4, frame_shape=(2, 3, 3)
+    )
+    again.load_state_dict(buf.state_dict())  # the kept outputs resume as they were, not computed again
+    assert again.num_cached == 7 and (again.cached[:7] == buf.cached[:7]).all()
+    again.cache_frames(encode)
+    assert seen == [3, 1, 3]
+    state = buf.state_dict()
+    del state["cached"]  # a checkpoint from before the cache: the next call computes every frame
+    again.load_state_dict(state)
+    assert again.num_cached == 0 and again.sample(8, np.random.default_rng(0)).obs_cached is None
+
+
 def episodes_buffer(lengths=(5, 7, 4)):
     """Episodes of raw states [achieved xyz, goal xyz]: the achieved goal after step t of episode e is
     (e, t, 0), the goal (9, 9, 9); rewards -1. Frames are shared within an episode, not across."""

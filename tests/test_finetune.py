@@ -1,6 +1,7 @@
 """Fine-tuning the encoder through the critic: stored conv maps equal encoding image crops, only the layers
 that should learn do, the actor's loss never reaches the encoder, and the trainer runs it end to end."""
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -154,26 +155,59 @@ def test_bad_fine_tuning_configs_are_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_trainer_fine_tunes_end_to_end_and_the_policy_reloads_with_its_encoder(tmp_path):
+def test_trainer_fine_tunes_end_to_end_resumes_exactly_and_the_policy_reloads_with_its_encoder(
+    tmp_path, monkeypatch
+):
     from trainer_helpers import small_config
 
-    from lerobot_o2o.rl.trainer import train
+    from lerobot_o2o.rl import trainer as trainer_module
 
     curl = CurlConfig(num_filters=4, feature_dim=16, readout="spatial_softmax", num_keypoints=8, updates=0)
     save_encoder(PixelEncoder(curl), curl, tmp_path / "encoder")
-    cfg = small_config(tmp_path / "run", env_process=False)  # child processes: their own tests
-    cfg.eval.background = False
-    cfg.online_steps, cfg.checkpoint_every = 20, 20
-    cfg.eval.every, cfg.eval.episodes = 20, 1
-    cfg.policy.offline_steps, cfg.policy.transition_steps = 5, 10
-    cfg.policy.encoder_path = str(tmp_path / "encoder")
-    cfg.policy.finetune_encoder, cfg.policy.frozen_conv_layers = True, 3
-    out = train(cfg)
 
+    def config(out):  # the shipped pixel recipe's pieces: the anchor and IBRL's actor on the frozen encoder
+        cfg = small_config(out, env_process=False)  # child processes: their own tests
+        cfg.eval.background = False
+        cfg.online_steps, cfg.checkpoint_every = 20, 10
+        cfg.eval.every, cfg.eval.episodes = 10, 1
+        cfg.policy.offline_steps, cfg.policy.transition_steps = 5, 10
+        cfg.policy.encoder_path = str(tmp_path / "encoder")
+        cfg.policy.finetune_encoder, cfg.policy.frozen_conv_layers = True, 3
+        cfg.policy.anchor_frozen_encoder = cfg.policy.best_of_actors = True
+        return cfg
+
+    out = trainer_module.train(config(tmp_path / "run"))
+    policy = O2OTD3Policy.from_pretrained(out / "policy")
     with np.load(out / "checkpoint" / "buffer.npz") as buffer:
         assert buffer["frames"].shape[1:] == (4, 45, 45)  # the 3 frozen convs' maps of each 100 px frame
         assert buffer["frames"].dtype == np.float16 and buffer["features"].shape[1:] == (1, 0)
-    policy = O2OTD3Policy.from_pretrained(out / "policy")
+        # the frozen end-of-offline encoder's features of every frame but the one stored after the last
+        # update (the next update would compute it), computed once and kept
+        assert buffer["cached"].shape == (len(buffer["frames"]) - 1, 16)
+        frames = torch.as_tensor(buffer["frames"][:-1])
+        expected = policy.encoder_offline.encode_maps(frames, 3)  # (in one batch: float-level differences)
+        torch.testing.assert_close(torch.as_tensor(buffer["cached"]), expected, rtol=1e-4, atol=1e-4)
+
+    # killed after the checkpoint at env step 10 and resumed: the rows and weights of the uninterrupted run
+    real_update, calls = trainer_module.Trainer.update, {"n": 0}
+
+    def dying_update(self, t):
+        calls["n"] += 1
+        if calls["n"] == 5 + 13:
+            raise KeyboardInterrupt
+        return real_update(self, t)
+
+    monkeypatch.setattr(trainer_module.Trainer, "update", dying_update)
+    with pytest.raises(KeyboardInterrupt):
+        trainer_module.train(config(tmp_path / "killed"))
+    monkeypatch.setattr(trainer_module.Trainer, "update", real_update)
+    resumed = config(tmp_path / "killed")
+    resumed.resume = True
+    again = trainer_module.train(resumed)
+    assert (again / "eval.jsonl").read_text() == (out / "eval.jsonl").read_text()
+    again_policy = O2OTD3Policy.from_pretrained(again / "policy")
+    for name, weight in policy.state_dict().items():
+        torch.testing.assert_close(again_policy.state_dict()[name], weight, rtol=0, atol=0, msg=name)
     initial, _ = load_encoder(tmp_path / "encoder")
     for name, weight in initial.state_dict().items():
         learned = policy.encoder.encoder.state_dict()[name]
@@ -282,6 +316,7 @@ def test_with_ibrl_the_frozen_encoder_is_what_the_bc_actor_reads_when_acting_and
               for k in policy.config.camera_keys}  # fmt: skip
     batch = {**images, "observation.state": torch.randn(4, 10, generator=g)}
     assert policy.offline_actor_features(batch) is None  # offline: one actor, one encoder
+    assert policy.frame_cache_encoder() is None  # (nothing frozen to keep yet)
     policy.explore_batch(batch, t=20, rng=np.random.default_rng(0))  # the first online step freezes both
     assert policy.anchor_set and policy.offline_actor_reads_frozen_encoder
     frozen = policy.offline_actor_features(batch)
@@ -305,10 +340,18 @@ def test_with_ibrl_the_frozen_encoder_is_what_the_bc_actor_reads_when_acting_and
     policy.td3_loss = spy
     policy.rl_loss(b, t=20)
     torch.testing.assert_close(seen[0], policy.frozen_replay_features(b.next_frames, b.next_obs))
+    # the frozen encoder's image features, kept per frame by the buffer, stand in for running it per update
+    encode = policy.frame_cache_encoder()
+    cached = dataclasses.replace(b, obs_cached=encode(b.obs_frames), next_cached=encode(b.next_frames))
+    fresh, kept = policy.feature_batch(b, 20), policy.feature_batch(cached, 20)
+    torch.testing.assert_close(kept.offline_obs, fresh.offline_obs)
+    torch.testing.assert_close(kept.offline_next_obs, fresh.offline_next_obs)
+    zeros = dataclasses.replace(cached, obs_cached=torch.zeros_like(cached.obs_cached))  # read, not rerun:
+    assert not torch.allclose(policy.feature_batch(zeros, 20).offline_obs, fresh.offline_obs)
     # without the option the BC actor reads the policy's own (fine-tuned) features everywhere
     plain = pixel_policy(tmp_path / "plain", best_of_actors=True, policy_delay=1, offline_steps=10)
     plain.explore_batch(batch, t=20, rng=np.random.default_rng(0))
-    assert plain.offline_actor_features(batch) is None
+    assert plain.offline_actor_features(batch) is None and plain.frame_cache_encoder() is None
 
 
 def assert_encoder_learns(policy, learns_at: dict[int, bool]) -> None:

@@ -24,6 +24,10 @@ class Batch:
     # (B, *frame_shape) the stored encoder inputs of obs / next_obs (fine-tuning); None otherwise
     obs_frames: torch.Tensor | None = None
     next_frames: torch.Tensor | None = None
+    # (B, F) a fixed function of obs' / next_obs' stored encoder input, computed once per frame by the buffer
+    # (``ReplayBuffer.cache_frames``: the frozen end-of-offline encoder's image features); None: none kept
+    obs_cached: torch.Tensor | None = None
+    next_cached: torch.Tensor | None = None
     # (B, obs_dim) ``obs`` with each sample's recorded goal where hindsight relabelling (HER) replaced it;
     # None when the batch was not relabelled
     recorded_obs: torch.Tensor | None = None

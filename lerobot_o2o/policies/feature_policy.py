@@ -16,6 +16,7 @@ hindsight relabelling (HER) can swap the goal in metres before anything is deriv
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -189,6 +190,11 @@ class FeaturePolicy(PreTrainedPolicy):
         return self.replay_features(b.obs_frames, b.obs), self.replay_features(
             b.next_frames, b.next_obs, True
         )
+
+    def frame_cache_encoder(self) -> Callable[[Tensor], Tensor] | None:
+        """A fixed function of a stored encoder input that the buffer computes once per frame and returns in
+        ``Batch.obs_cached`` / ``next_cached`` (``ReplayBuffer.cache_frames``); None: nothing to keep."""
+        return None
 
     def needs_recorded_goals(self, t: int) -> bool:
         """Whether the update at schedule time ``t`` reads a hindsight batch's recorded goals too."""

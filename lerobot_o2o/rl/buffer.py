@@ -17,7 +17,9 @@ what hindsight relabelling (:class:`Hindsight`, HER's "future" strategy) draws i
 When the policy fine-tunes its encoder, features change with every update and cannot be stored. A frame
 then also holds the encoder's *input* (``frame_shape``: the frozen convs' maps over the whole image, float16,
 or the uint8 views), one per frame, cropped and encoded by the policy at sampling time
-(``FeaturePolicy.replay_observations``); ``Batch.obs``/``next_obs`` are then the states alone.
+(``FeaturePolicy.replay_observations``); ``Batch.obs``/``next_obs`` are then the states alone. What a frozen
+network makes of those inputs (the end-of-offline encoder the anchor reads) is computed once per frame and
+kept beside them (:meth:`ReplayBuffer.cache_frames`), not at every update.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ class ReplayBuffer:
         self.features = np.zeros((frame_capacity, num_crops, feature_dim), dtype=np.float16)
         # the encoder inputs when the policy fine-tunes its encoder (module docstring)
         self.frames = None if frame_shape is None else np.zeros((frame_capacity, *frame_shape), frame_dtype)
+        self.cached: np.ndarray | None = None  # (frame_capacity, F) per frame: cache_frames' outputs
+        self.num_cached = 0  # frames [0, num_cached) have theirs
         self.states = np.zeros((frame_capacity, state_dim), dtype=np.float32)
         self.obs_idx = np.zeros(capacity, dtype=np.int64)
         self.next_idx = np.zeros(capacity, dtype=np.int64)
@@ -110,6 +114,24 @@ class ReplayBuffer:
         self.episode[i] = self.episode[i - 1] if continues else (self.episode[i - 1] + 1 if i else 0)
         self.episode_last[self.episode[i]] = i
         self.size += 1
+
+    def cache_frames(self, encode: Callable[[torch.Tensor], torch.Tensor] | None, chunk: int = 256) -> None:
+        """Keep ``encode``'s output for every stored encoder input not yet through it (no-op for None).
+        ``encode`` must be a fixed function (a frozen network): the first call's outputs stand for every later
+        one. Each frame goes through once, in the chunks its arrival gives (a checkpoint keeps the outputs,
+        so a resumed run reads the bits the uninterrupted one read); :meth:`sample` returns them as
+        ``Batch.obs_cached`` / ``next_cached``."""
+        if encode is None or self.frames is None:
+            return
+        while self.num_cached < self.num_frames:
+            start = self.num_cached
+            end = min(start + chunk, self.num_frames)
+            with torch.no_grad():
+                out = encode(torch.as_tensor(self.frames[start:end])).float().cpu().numpy()
+            if self.cached is None:  # (np.zeros: pages stay unused until written)
+                self.cached = np.zeros((len(self.frames), out.shape[-1]), dtype=np.float32)
+            self.cached[start:end] = out
+            self.num_cached = end
 
     @property
     def num_demos(self) -> int:
@@ -163,6 +185,8 @@ class ReplayBuffer:
             obs_frames=self._frames(obs_frames, device),
             next_frames=self._frames(next_frames, device),
             recorded_obs=recorded,
+            obs_cached=self._cached(obs_frames, device),
+            next_cached=self._cached(next_frames, device),
         )
 
     def _n_step(self, idx: np.ndarray, n: int, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -211,6 +235,12 @@ class ReplayBuffer:
     def _frames(self, frames: np.ndarray, device) -> torch.Tensor | None:
         return None if self.frames is None else torch.as_tensor(self.frames[frames], device=device)
 
+    def _cached(self, frames: np.ndarray, device) -> torch.Tensor | None:
+        """The kept outputs of ``frames``, or None unless every one of them has its own."""
+        if self.cached is None or frames.max(initial=-1) >= self.num_cached:
+            return None
+        return torch.as_tensor(self.cached[frames], device=device)
+
     # -- checkpointing -------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, np.ndarray]:
         f, n = self.num_frames, self.size
@@ -224,6 +254,7 @@ class ReplayBuffer:
             "terminals": self.terminals[:n],
             "is_demo": self.is_demo[:n],
             **({} if self.frames is None else {"frames": self.frames[:f]}),
+            **({} if self.cached is None else {"cached": self.cached[: self.num_cached]}),
         }
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
@@ -246,6 +277,11 @@ class ReplayBuffer:
         self.features[:f], self.states[:f] = state["features"], state["states"]
         if self.frames is not None:
             self.frames[:f] = state["frames"]
+        self.cached, self.num_cached = None, 0  # (a checkpoint from before the cache: the next call fills it)
+        if "cached" in state:
+            self.cached = np.zeros((len(self.frames), state["cached"].shape[-1]), dtype=np.float32)
+            self.num_cached = len(state["cached"])
+            self.cached[: self.num_cached] = state["cached"]
         for name in ("obs_idx", "next_idx", "actions", "rewards", "terminals", "is_demo"):
             getattr(self, name)[:n] = state[name]
         self.num_frames, self.size = f, n

@@ -239,8 +239,8 @@ class Trainer:
 
     def update(self, t: int) -> dict[str, float]:
         """One gradient update at schedule time ``t``: the policy's loss (``rl_loss``) on a sampled batch."""
-        pcfg = self.policy.config
-        cfg, recorded_goals = self.cfg, self.policy.needs_recorded_goals(t)
+        pcfg, cfg = self.policy.config, self.cfg
+        self.buffer.cache_frames(self.policy.frame_cache_encoder())  # frames stored since the last update
         b = self.buffer.sample(
             cfg.batch_size,
             self.rng,
@@ -249,7 +249,7 @@ class Trainer:
             pcfg.n_step,
             pcfg.discount,
             self.hindsight,
-            keep_recorded_goals=recorded_goals,
+            keep_recorded_goals=self.policy.needs_recorded_goals(t),
         )
         warmup_end = pcfg.offline_steps + cfg.critic_warmup_steps
         loss, info = self.policy.rl_loss(b, t, update_actor=not (pcfg.offline_steps < t <= warmup_end))

@@ -15,6 +15,8 @@ A mixin of :class:`O2OTD3Policy` (``modeling_o2o_td3.py``), whose ``td3_loss`` c
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import torch
@@ -91,10 +93,21 @@ class DemoDriven:
         self.anchor_set.fill_(True)
 
     @torch.no_grad()
-    def frozen_replay_features(self, frames: Tensor, raw_states: Tensor) -> Tensor:
-        """Stored frames and raw states through the frozen end-of-offline encoder (centre crop)."""
-        features = self.encoder_offline.encode_maps(frames, self.config.frozen_conv_layers)
-        return torch.cat([features, self.state_input(raw_states)], dim=-1)
+    def frozen_replay_features(
+        self, frames: Tensor, raw_states: Tensor, cached: Tensor | None = None
+    ) -> Tensor:
+        """Stored frames and raw states through the frozen end-of-offline encoder (centre crop); ``cached``:
+        the frames' image features as the buffer kept them (:meth:`frame_cache_encoder`)."""
+        if cached is None:
+            cached = self.encoder_offline.encode_maps(frames, self.config.frozen_conv_layers)
+        return torch.cat([cached, self.state_input(raw_states)], dim=-1)
+
+    def frame_cache_encoder(self) -> Callable[[Tensor], Tensor] | None:
+        """Once the anchor is set, the frozen end-of-offline encoder on a stored frame: a fixed function of
+        the frame that every update would otherwise run on two batches (~20% of a pixel update)."""
+        if self.encoder_offline is None or not self.anchor_set:
+            return None
+        return functools.partial(self.encoder_offline.encode_maps, layers=self.config.frozen_conv_layers)
 
     def bc_terms(
         self, b: Batch, obs: Tensor, pi: Tensor, q_pi: Tensor, q_data: Tensor, t: int, info: dict[str, float]

@@ -294,9 +294,9 @@ class O2OTD3Policy(DemoDriven, FeaturePolicy):
         offline_obs = offline_next_obs = None
         if self.encoder_offline is not None and phase != "offline" and self.is_actor_step(update_actor):
             self.freeze_anchor()
-            offline_obs = self.frozen_replay_features(b.obs_frames, b.obs)
+            offline_obs = self.frozen_replay_features(b.obs_frames, b.obs, b.obs_cached)
         if self.offline_actor_reads_frozen_encoder and phase != "offline":
-            offline_next_obs = self.frozen_replay_features(b.next_frames, b.next_obs)
+            offline_next_obs = self.frozen_replay_features(b.next_frames, b.next_obs, b.next_cached)
         recorded = (
             None
             if b.recorded_obs is None or b.obs_frames is not None
