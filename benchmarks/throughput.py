@@ -193,11 +193,25 @@ def state_recipe(task: str, online_steps: int, repeats: int) -> dict:
     }
 
 
+def _op_shares(step, repeats: int, top: int = 15) -> dict[str, float]:
+    """torch.profiler over ``repeats`` calls of ``step``: the ``top`` ops by their own CPU time, each as a share
+    (%) of all ops' time, keyed by op and input shapes (a conv's forward and backward are separate ops)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+        for _ in range(repeats):
+            step()
+    events = prof.key_averages(group_by_input_shape=True)
+    total = sum(e.self_cpu_time_total for e in events)
+    ranked = sorted(events, key=lambda e: e.self_cpu_time_total, reverse=True)[:top]
+    return {f"{e.key} {e.input_shapes}": round(100 * e.self_cpu_time_total / total, 1) for e in ranked}
+
+
 def pixel_recipe_update(repeats: int, task: str = "pick_and_place") -> dict:
     """ms per update of the shipped pixel recipe (configs/recipes/<task>_pixels.json: the encoder fine-tuned,
     the anchor and IBRL's second actor on the frozen end-of-offline encoder) in its hand-over, on the demo
     buffer: with the frozen encoder's features kept per frame by the buffer (``ReplayBuffer.cache_frames``,
-    what the trainer does) and computed at every update instead."""
+    what the trainer does) and computed at every update instead; then the ops' shares of an update's time."""
     import draccus
 
     from lerobot_o2o.rl.trainer import TrainConfig, Trainer
@@ -214,10 +228,11 @@ def pixel_recipe_update(repeats: int, task: str = "pick_and_place") -> dict:
             trainer.buffer.cache_frames = cache
             out[name] = round(_time(lambda: trainer.update(t), repeats, warmup=3), 1)
             print(f"{name}: {out[name]} ms/update", flush=True)
-        cached = trainer.buffer.num_cached
+        cached, ops = trainer.buffer.num_cached, _op_shares(lambda: trainer.update(t), repeats)
         trainer.close()
     return {
         "ms_per_update": out,
+        "op_shares_kept_per_frame": ops,
         "frames_kept": cached,
         "config": str(config.relative_to(ROOT)),
         "batch": trainer.cfg.batch_size,
