@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 from policy_helpers import state_config, state_policy
-from trainer_helpers import small_config
+from trainer_helpers import small_config, train_killed_at_update
 
 import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
@@ -110,20 +110,9 @@ def test_background_evaluations_give_the_same_eval_log_and_a_resume_re_runs_the_
 
     cfg = small_config(tmp_path / "run")
     cfg.eval.background = True
-    real_update, calls = trainer_module.Trainer.update, {"n": 0}
-
-    def dying_update(self, t):
-        calls["n"] += 1
-        if calls["n"] == 20 + 45:
-            raise KeyboardInterrupt
-        return real_update(self, t)
-
-    monkeypatch.setattr(trainer_module.Trainer, "update", dying_update)
-    with pytest.raises(KeyboardInterrupt):
-        trainer_module.train(cfg)
+    train_killed_at_update(cfg, monkeypatch, 20 + 45)
     ckpt = checkpoint.read(tmp_path / "run" / "checkpoint")
     assert ckpt["env_steps"] == 30 and [r["env_step"] for r in ckpt["eval_rows"]] == [0]
-    monkeypatch.setattr(trainer_module.Trainer, "update", real_update)
     cfg.resume = True
     out = trainer_module.train(cfg)
     rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]

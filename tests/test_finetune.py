@@ -158,7 +158,7 @@ def test_bad_fine_tuning_configs_are_refused(tmp_path):
 def test_trainer_fine_tunes_end_to_end_resumes_exactly_and_the_policy_reloads_with_its_encoder(
     tmp_path, monkeypatch
 ):
-    from trainer_helpers import small_config
+    from trainer_helpers import small_config, train_killed_at_update
 
     from lerobot_o2o.rl import trainer as trainer_module
 
@@ -189,18 +189,7 @@ def test_trainer_fine_tunes_end_to_end_resumes_exactly_and_the_policy_reloads_wi
         torch.testing.assert_close(torch.as_tensor(buffer["cached"]), expected, rtol=1e-4, atol=1e-4)
 
     # killed after the checkpoint at env step 10 and resumed: the rows and weights of the uninterrupted run
-    real_update, calls = trainer_module.Trainer.update, {"n": 0}
-
-    def dying_update(self, t):
-        calls["n"] += 1
-        if calls["n"] == 5 + 13:
-            raise KeyboardInterrupt
-        return real_update(self, t)
-
-    monkeypatch.setattr(trainer_module.Trainer, "update", dying_update)
-    with pytest.raises(KeyboardInterrupt):
-        trainer_module.train(config(tmp_path / "killed"))
-    monkeypatch.setattr(trainer_module.Trainer, "update", real_update)
+    train_killed_at_update(config(tmp_path / "killed"), monkeypatch, 5 + 13)
     resumed = config(tmp_path / "killed")
     resumed.resume = True
     again = trainer_module.train(resumed)

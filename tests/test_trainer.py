@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 from policy_helpers import state_config
-from trainer_helpers import small_config
+from trainer_helpers import small_config, train_killed_at_update
 
 import lerobot_policy_o2o  # noqa: F401  (registers o2o_td3)
 from lerobot_o2o.policies.o2o_td3.configuration_o2o_td3 import O2OTD3Config
@@ -53,18 +53,8 @@ def test_killed_run_resumes_and_the_schedule_continues(smoke_run, tmp_path, monk
     from lerobot_o2o.rl import trainer as trainer_module
 
     cfg = small_config(tmp_path / "run")
-    real_update, calls = trainer_module.Trainer.update, {"n": 0}
-
-    def dying_update(self, t):
-        calls["n"] += 1
-        if calls["n"] == 20 + 45:  # after the checkpoint at env step 30, before the one at 60
-            raise KeyboardInterrupt
-        return real_update(self, t)
-
-    monkeypatch.setattr(trainer_module.Trainer, "update", dying_update)
-    with pytest.raises(KeyboardInterrupt):
-        trainer_module.train(cfg)
-    monkeypatch.setattr(trainer_module.Trainer, "update", real_update)
+    # after the checkpoint at env step 30, before the one at 60
+    train_killed_at_update(cfg, monkeypatch, 20 + 45)
     cfg.resume = True
     out = trainer_module.train(cfg)
     rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]

@@ -1,4 +1,5 @@
-"""Helpers the trainer tests share: a small Reach run from true state (20 offline updates, 60 env steps)."""
+"""Helpers the trainer tests share: a small Reach run from true state (20 offline updates, 60 env steps),
+and a run killed at a given update."""
 
 from pathlib import Path
 
@@ -25,3 +26,24 @@ def small_config(out: Path, **overrides):
     cfg.policy.transition_steps = 40
     cfg.policy.device = "cpu"
     return cfg
+
+
+def train_killed_at_update(cfg, monkeypatch, update: int) -> None:
+    """``train(cfg)`` until its ``update``-th call of ``Trainer.update`` raises KeyboardInterrupt, as a kill
+    would (what was checkpointed by then stays); ``Trainer.update`` is the real one again afterwards."""
+    import pytest
+
+    from lerobot_o2o.rl import trainer as trainer_module
+
+    real_update, calls = trainer_module.Trainer.update, {"n": 0}
+
+    def dying_update(self, t):
+        calls["n"] += 1
+        if calls["n"] == update:
+            raise KeyboardInterrupt
+        return real_update(self, t)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(trainer_module.Trainer, "update", dying_update)
+        with pytest.raises(KeyboardInterrupt):
+            trainer_module.train(cfg)
