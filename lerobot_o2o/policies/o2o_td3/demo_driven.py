@@ -104,7 +104,8 @@ class DemoDriven:
 
     def frame_cache_encoder(self) -> Callable[[Tensor], Tensor] | None:
         """Once the anchor is set, the frozen end-of-offline encoder on a stored frame: a fixed function of
-        the frame that every update would otherwise run on two batches (~20% of a pixel update)."""
+        the frame that every update would otherwise run on up to two batches (17% of a pixel update:
+        docs/benchmarks.md)."""
         if self.encoder_offline is None or not self.anchor_set:
             return None
         return functools.partial(self.encoder_offline.encode_maps, layers=self.config.frozen_conv_layers)
