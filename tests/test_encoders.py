@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from lerobot_o2o.encoders import CurlConfig, CurlModel, FrozenEncoder
 from lerobot_o2o.encoders.augment import center_crop, random_crop
@@ -180,12 +181,32 @@ def test_spatial_softmax_reads_the_position_of_what_a_map_lights_up():
     readout = SpatialSoftmax(channels=1, side=5, num_keypoints=1)
     with torch.no_grad():
         readout.keypoints.weight.fill_(1.0)
-        readout.keypoints.bias.zero_()
         readout.log_temperature.fill_(math.log(0.01))  # sharp: the expectation sits on the brightest pixel
     maps = torch.zeros(2, 1, 5, 5)
     maps[0, 0, 1, 4] = 1.0  # row 1 (y = -0.5), column 4 (x = 1)
     maps[1, 0, 2, 2] = 1.0  # the centre
     assert torch.allclose(readout(maps), torch.tensor([[1.0, -0.5], [0.0, 0.0]]), atol=1e-4)
+
+
+def test_spatial_softmax_equals_the_conv_softmax_it_computes_and_loads_a_saved_bias():
+    torch.manual_seed(0)
+    readout = SpatialSoftmax(channels=16, side=9, num_keypoints=8)
+    with torch.no_grad():
+        readout.log_temperature.fill_(0.3)
+    bias = torch.randn(8)  # what encoders saved before the bias went: it shifts a whole map, so no output moves
+    x = torch.relu(torch.randn(4, 16, 9, 9)).requires_grad_(True)
+    maps = F.conv2d(x, readout.keypoints.weight, bias).flatten(2) / readout.log_temperature.exp()
+    expected = (torch.softmax(maps, dim=-1) @ readout.grid).flatten(1)
+    saved = {**readout.state_dict(), "keypoints.bias": bias}
+    loaded = SpatialSoftmax(channels=16, side=9, num_keypoints=8)
+    loaded.load_state_dict(saved)  # strict: the old key is taken, not reported unexpected
+    out = loaded(x)
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-6)
+    g = torch.randn_like(out)
+    got = torch.autograd.grad((out * g).sum(), [x, loaded.keypoints.weight, loaded.log_temperature])
+    want = torch.autograd.grad((expected * g).sum(), [x, readout.keypoints.weight, readout.log_temperature])
+    for a, b in zip(got, want, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
 
 
 @pytest.mark.slow

@@ -152,6 +152,7 @@ def load_encoder(
     config = _read_config(folder)
     encoder = PixelEncoder(config)
     state = load_file(str(folder / WEIGHTS_NAME), device=str(device))
+    state.pop("spatial_softmax.keypoints.bias", None)  # saved before the readout dropped it (SpatialSoftmax)
     expected = {k: tuple(v.shape) for k, v in encoder.state_dict().items()}
     found = {k: tuple(v.shape) for k, v in state.items()}
     if expected != found:

@@ -32,9 +32,15 @@ def _orthogonal_init(module: nn.Module) -> None:
         nn.init.zeros_(module.bias)
     elif isinstance(module, nn.Conv2d):
         nn.init.zeros_(module.weight)
-        nn.init.zeros_(module.bias)
+        if module.bias is not None:
+            nn.init.zeros_(module.bias)
         mid = module.weight.shape[2] // 2
         nn.init.orthogonal_(module.weight[:, :, mid, mid], nn.init.calculate_gain("relu"))
+
+
+def _drop_keypoint_bias(module, state_dict, prefix, *args) -> None:
+    """Encoders saved before the keypoints' 1x1 conv lost its bias load unchanged: it never moved an output."""
+    state_dict.pop(prefix + "keypoints.bias", None)
 
 
 class SpatialSoftmax(nn.Module):
@@ -44,7 +50,9 @@ class SpatialSoftmax(nn.Module):
 
     def __init__(self, channels: int, side: int, num_keypoints: int):
         super().__init__()
-        self.keypoints = nn.Conv2d(channels, num_keypoints, 1)
+        # no bias: it would shift every pixel of a map equally, which the softmax ignores
+        self.keypoints = nn.Conv2d(channels, num_keypoints, 1, bias=False)
+        self.register_load_state_dict_pre_hook(_drop_keypoint_bias)
         self.log_temperature = nn.Parameter(torch.zeros(()))
         coords = torch.linspace(-1.0, 1.0, side)
         grid_y, grid_x = torch.meshgrid(coords, coords, indexing="ij")
@@ -53,8 +61,11 @@ class SpatialSoftmax(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        maps = self.keypoints(x).flatten(2)  # (B, K, H*W)
-        attention = torch.softmax(maps / self.log_temperature.exp(), dim=-1)
+        # softmax(W x / T) as one batched product with T folded into the 1x1 conv's (K, C) weights: dividing
+        # the (B, K, H*W) maps, and that division's backward, took half the readout's time (docs/benchmarks.md)
+        weight = self.keypoints.weight.flatten(1) * torch.exp(-self.log_temperature)
+        maps = torch.bmm(weight.expand(x.shape[0], -1, -1), x.flatten(2))  # (B, K, H*W)
+        attention = torch.softmax(maps, dim=-1)
         return (attention @ self.grid).flatten(1)  # (B, K, 2) -> (B, 2K)
 
 
