@@ -193,7 +193,7 @@ def test_spatial_softmax_equals_the_conv_softmax_it_computes_and_loads_a_saved_b
     readout = SpatialSoftmax(channels=16, side=9, num_keypoints=8)
     with torch.no_grad():
         readout.log_temperature.fill_(0.3)
-    bias = torch.randn(8)  # what encoders saved before the bias went: it shifts a whole map, so no output moves
+    bias = torch.randn(8)  # what encoders saved before the bias went: it shifts a whole map
     x = torch.relu(torch.randn(4, 16, 9, 9)).requires_grad_(True)
     maps = F.conv2d(x, readout.keypoints.weight, bias).flatten(2) / readout.log_temperature.exp()
     expected = (torch.softmax(maps, dim=-1) @ readout.grid).flatten(1)
