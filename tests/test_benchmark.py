@@ -112,6 +112,33 @@ def test_aggregate_writes_the_table_with_paper_numbers_and_renders_every_figure(
     assert cells["reach/o2o"]["seed0"]["steps_to_90"] == 1000
 
 
+def test_the_actor_learner_cells_get_their_own_table_with_their_rates(tmp_path):
+    from lerobot_o2o.bench.actor_learner import actor_learner_lines
+    from lerobot_o2o.bench.report import TASK_TITLES
+
+    for algorithm, curves in (
+        ("o2o_td3", [[0.5, 0.9, 1.0], [0.4, 0.8, 0.9, 1.0]]),
+        ("sac", [[0.0, 0.0, 0.1]]),
+    ):
+        for seed, curve in enumerate(curves):
+            write_cell(tmp_path / "lerobot_rl", "pick_and_place", algorithm, seed, curve)
+            summary = {"actor_env_steps_per_s": 10.0 + seed, "learner_updates_per_s_median": 12.0 - seed}
+            (tmp_path / "lerobot_rl/pick_and_place" / algorithm / f"seed{seed}/summary.json").write_text(
+                json.dumps(summary)
+            )
+    (tmp_path / "lerobot_rl/reach/o2o_td3/seed0").mkdir(parents=True)  # a cell from an older format: no
+    (tmp_path / "lerobot_rl/reach/o2o_td3/seed0/summary.json").write_text("{}")  # eval.jsonl, not tabled
+    rows = [r for r in actor_learner_lines(tmp_path, TASK_TITLES) if r.startswith("| ")]
+    # seeds cut at their common 2k: steps to 90% 1k and 2k -> median 1.5k; final (1.0+0.9+0.5)/3, (0.4+0.8+0.9)/3
+    assert (
+        rows[1]
+        == "| PickAndPlace | `o2o_td3` | 2 | 45 [40–50] | 1.5k [1.0k–2.0k] | 75 [70–80] | 2k | 10.5 | 11.5 |"
+    )
+    assert rows[2] == "| PickAndPlace | `sac` | 1 | 0 | never | 3 | 2k | 10.0 | 12.0 |"
+    assert len(rows) == 3  # the header, then one row per cell
+    assert actor_learner_lines(tmp_path / "nothing", TASK_TITLES) == []
+
+
 def test_experiment_cells_get_their_own_table_and_figure_not_the_papers(tmp_path):
     write_cell(tmp_path, "reach", "o2o", 0, [0.1, 0.2, 0.3, 0.3, 0.3], transition=2000)
     write_cell(tmp_path, "reach", "o2o_shift2", 0, [0.0, 0.1, 0.5, 0.6, 0.7], transition=2000)

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lerobot_o2o.bench.actor_learner import actor_learner_lines
 from lerobot_o2o.bench.cells import cell_name, load_method
 from lerobot_o2o.bench.metrics import CellMetrics, cell_metrics, read_eval_log, summarize
 from lerobot_o2o.utils.io import write_json
@@ -393,7 +394,8 @@ def aggregate(results: Path) -> dict[str, Any]:
             f"no benchmark cells under {results} (expected <task>/<cell>/seed<k>/eval.jsonl)"
         )
     table = table_markdown(table_one_cells(cells))
-    table += "\n".join(experiment_lines(cells) + stage_lines(cells)) + "\n"
+    lines = experiment_lines(cells) + stage_lines(cells) + actor_learner_lines(results, TASK_TITLES)
+    table += "\n".join(lines) + "\n"
     (results / "table.md").write_text(table)
     (results / "headline.md").write_text(headline_markdown(cells))
     from lerobot_o2o.bench.figures import write_figures  # (the figures read this module's cells)
