@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 
 from lerobot_o2o.encoders.config import CurlConfig
-from lerobot_o2o.encoders.model import PixelEncoder
+from lerobot_o2o.encoders.model import PixelEncoder, drop_keypoint_bias
 from lerobot_o2o.errors import ConfigError, InputNotFoundError
 
 WEIGHTS_NAME = "model.safetensors"
@@ -152,7 +152,7 @@ def load_encoder(
     config = _read_config(folder)
     encoder = PixelEncoder(config)
     state = load_file(str(folder / WEIGHTS_NAME), device=str(device))
-    state.pop("spatial_softmax.keypoints.bias", None)  # saved before the readout dropped it (SpatialSoftmax)
+    drop_keypoint_bias(state, prefix="spatial_softmax.")  # before comparing shapes, as loading would
     expected = {k: tuple(v.shape) for k, v in encoder.state_dict().items()}
     found = {k: tuple(v.shape) for k, v in state.items()}
     if expected != found:

@@ -38,9 +38,15 @@ def _orthogonal_init(module: nn.Module) -> None:
         nn.init.orthogonal_(module.weight[:, :, mid, mid], nn.init.calculate_gain("relu"))
 
 
-def _drop_keypoint_bias(module, state_dict, prefix, *args) -> None:
-    """Encoders saved before the keypoints' 1x1 conv lost its bias load unchanged: it never moved an output."""
+def drop_keypoint_bias(state_dict: dict, prefix: str = "") -> None:
+    """Encoders saved before the keypoints' 1x1 conv lost its bias load unchanged: it never moved an output.
+    ``prefix``: where the :class:`SpatialSoftmax` sits in ``state_dict`` (``"spatial_softmax."`` in a
+    :class:`PixelEncoder`'s)."""
     state_dict.pop(prefix + "keypoints.bias", None)
+
+
+def _drop_keypoint_bias_hook(module, state_dict, prefix, *args) -> None:
+    drop_keypoint_bias(state_dict, prefix)
 
 
 class SpatialSoftmax(nn.Module):
@@ -52,7 +58,7 @@ class SpatialSoftmax(nn.Module):
         super().__init__()
         # no bias: it would shift every pixel of a map equally, which the softmax ignores
         self.keypoints = nn.Conv2d(channels, num_keypoints, 1, bias=False)
-        self.register_load_state_dict_pre_hook(_drop_keypoint_bias)
+        self.register_load_state_dict_pre_hook(_drop_keypoint_bias_hook)
         self.log_temperature = nn.Parameter(torch.zeros(()))
         coords = torch.linspace(-1.0, 1.0, side)
         grid_y, grid_x = torch.meshgrid(coords, coords, indexing="ij")
