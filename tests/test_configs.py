@@ -130,25 +130,35 @@ PROMOTED = {("o2o_demo_rl_goal_vector_64px", "pick_and_place", "pixels"): "pick_
 )
 def test_each_shipped_recipe_resolves_to_what_its_committed_cells_ran(recipe, cell):
     # every field the recipe sets has the value each committed seed of its cell resolved and ran with
-    import json
+    _assert_cells_ran(json.loads((CONFIGS / "recipes" / f"{recipe}.json").read_text()), cell)
 
-    shipped = json.loads((CONFIGS / "recipes" / f"{recipe}.json").read_text())
+
+@pytest.mark.parametrize("task, trial", [("pick_and_place", "o2o_demo_rl_goal_vector_64px_utd2")])
+def test_a_trial_resolves_to_what_its_committed_cells_ran(task, trial):
+    # a trial file rewritten (here: from the recipe's start to the paper's, so that it runs on Push too)
+    # still resolves, on the tasks its cells ran, to what they ran
+    from lerobot_o2o.bench.cells import compose
+
+    _assert_cells_ran(compose(task, trial, "pixels"), f"{task}/{trial}")
+
+
+def _assert_cells_ran(config: dict, cell: str) -> None:
     seeds = sorted((CONFIGS.parent / "benchmarks" / "results" / cell).glob("seed*/train_config.json"))
     assert seeds, cell
     for path in seeds:
         ran = json.loads(path.read_text())
         for section in ("policy", "dataset", "eval"):
             differs = {
-                k for k, v in shipped.get(section, {}).items() if k != "device" and ran[section].get(k) != v
+                k for k, v in config.get(section, {}).items() if k != "device" and ran[section].get(k) != v
             }
             assert not differs, (path.parent.name, section, differs)
-        top = {k for k, v in shipped.items() if not isinstance(v, dict)} - {
+        top = {k for k, v in config.items() if not isinstance(v, dict)} - {
             "output_dir",
             "online_steps",
             "seed",
             "torch_threads",  # the machine's CPU threads (0 = auto), not the method
         }
-        assert {k for k in top if ran.get(k) != shipped[k]} == set(), path.parent.name
+        assert {k for k in top if ran.get(k) != config[k]} == set(), path.parent.name
 
 
 # what lerobot.rl cannot take from a recipe, or takes under its own name
