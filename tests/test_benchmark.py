@@ -208,10 +208,22 @@ def test_every_method_composes_a_valid_training_config(method):
             assert cfg.policy.encoder_path == "outputs/encoders/reach_expert_no_gsi"
 
 
-def test_a_trial_limited_to_one_task_refuses_another():
+def test_a_trial_limited_to_one_task_refuses_another(tmp_path, monkeypatch):
+    import lerobot_o2o.bench.cells as cells
+
+    spec = {
+        "label": "l",
+        "about": "a",
+        "obs": "pixels",
+        "task": "pick_and_place",
+        "docs": "d",
+        "start": "recipe",
+    }
+    (tmp_path / "one_task_trial.json").write_text(json.dumps({**spec, "overrides": {"updates_per_step": 2}}))
+    monkeypatch.setattr(cells, "TRIALS", tmp_path)
     with pytest.raises(ValueError, match="runs on pick_and_place only: use task='pick_and_place'"):
-        compose("reach", "o2o_demo_rl_goal_vector_64px_utd2", "pixels")
-    assert compose("pick_and_place", "o2o_demo_rl_goal_vector_64px_utd2", "pixels")["updates_per_step"] == 2
+        compose("reach", "one_task_trial", "pixels")
+    assert compose("pick_and_place", "one_task_trial", "pixels")["updates_per_step"] == 2
 
 
 def test_unknown_method_and_obs_are_refused():
