@@ -67,17 +67,22 @@ def write_cell(root: Path, task, cell, seed, successes, transition=0):
     (d / "train_config.json").write_text(json.dumps({"policy": {"transition_steps": transition}}))
 
 
-def test_the_headline_shows_the_label_free_recipe_or_its_first_version_where_only_that_ran(tmp_path):
-    from lerobot_o2o.bench.report import PIXEL_RECIPE, PIXEL_RECIPE_FIRST, headline_markdown, method_label
+@pytest.mark.parametrize(
+    "pair", [("PIXEL_RECIPE", "PIXEL_RECIPE_FIRST"), ("GOAL_COMMAND_RECIPE", "GOAL_COMMAND_RECIPE_FIRST")]
+)
+def test_the_headline_shows_each_pixel_recipe_or_its_first_version_where_only_that_ran(tmp_path, pair):
+    from lerobot_o2o.bench import report
 
-    write_cell(tmp_path, "reach", PIXEL_RECIPE, 0, [0.5, 0.9, 1.0])
-    write_cell(tmp_path, "reach", PIXEL_RECIPE_FIRST, 0, [0.5, 0.6, 0.9])
-    write_cell(tmp_path, "pick_and_place", PIXEL_RECIPE_FIRST, 0, [0.0, 0.05, 0.0])
-    rows = headline_markdown(load_cells(tmp_path)).splitlines()
-    reach = [r for r in rows if r.startswith("| Reach | O2O + anchors")]
-    assert reach == [r for r in rows if method_label(PIXEL_RECIPE) in r] and len(reach) == 1
+    recipe, first = (getattr(report, name) for name in pair)
+    write_cell(tmp_path, "reach", recipe, 0, [0.5, 0.9, 1.0])
+    write_cell(tmp_path, "reach", first, 0, [0.5, 0.6, 0.9])
+    write_cell(tmp_path, "pick_and_place", first, 0, [0.0, 0.05, 0.0])
+    rows = report.headline_markdown(load_cells(tmp_path)).splitlines()
+    reach = [r for r in rows if r.startswith(f"| Reach | {report.method_label(recipe)} |")]
+    assert reach == [r for r in rows if report.method_label(recipe) in r] and len(reach) == 1
     assert "| 1.0k |" in reach[0]  # the recipe's cell (90% at 1k), not its first version's (2k)
-    assert any(r.startswith(f"| PickAndPlace | {method_label(PIXEL_RECIPE_FIRST)} |") for r in rows)
+    assert not any(f"| Reach | {report.method_label(first)} |" in r for r in rows)
+    assert any(r.startswith(f"| PickAndPlace | {report.method_label(first)} |") for r in rows)
 
 
 @pytest.mark.slow

@@ -115,7 +115,7 @@ def test_no_flat_config_is_defined_twice():
 
 
 # trials whose resolution for one task became that task's recipe: their committed cells are the recipe's
-PROMOTED = {("o2o_demo_rl_goal_vector_64px", "pick_and_place", "pixels"): "pick_and_place_pixels.json"}
+PROMOTED = {("o2o_demo_rl_goal_vector_64px_utd2", "pick_and_place", "pixels"): "pick_and_place_pixels.json"}
 
 
 @pytest.mark.parametrize(
@@ -125,7 +125,7 @@ PROMOTED = {("o2o_demo_rl_goal_vector_64px", "pick_and_place", "pixels"): "pick_
         ("push_state", "push/o2o_demo_rl_state"),
         ("pick_and_place_state", "pick_and_place/o2o_demo_rl_state"),
         ("reach_pixels", "reach/o2o_demo_rl_frozen_64px_hindsight_utd2"),
-        ("pick_and_place_pixels", "pick_and_place/o2o_demo_rl_goal_vector_64px"),
+        ("pick_and_place_pixels", "pick_and_place/o2o_demo_rl_goal_vector_64px_utd2"),
     ],
 )
 def test_each_shipped_recipe_resolves_to_what_its_committed_cells_ran(recipe, cell):

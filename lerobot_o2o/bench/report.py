@@ -244,12 +244,13 @@ PIXEL_RECIPE = "o2o_demo_rl_frozen_64px_hindsight_utd2"
 PIXEL_RECIPE_FIRST = (
     "o2o_demo_rl_frozen_64px_hindsight"  # (1 update per env step; on PickAndPlace only it ran)
 )
-GOAL_COMMAND_RECIPE = "o2o_demo_rl_goal_vector_64px"
+GOAL_COMMAND_RECIPE = "o2o_demo_rl_goal_vector_64px_utd2"
+GOAL_COMMAND_RECIPE_FIRST = "o2o_demo_rl_goal_vector_64px"  # (1 update per env step)
 # each entry: the methods to show, the first one that has a cell on the task
 HEADLINE = (
     ((RECIPE,), "state"),
     ((PIXEL_RECIPE, PIXEL_RECIPE_FIRST), "pixels"),
-    ((GOAL_COMMAND_RECIPE,), "pixels"),
+    ((GOAL_COMMAND_RECIPE, GOAL_COMMAND_RECIPE_FIRST), "pixels"),
     (("o2o",), "state"),
     (("o2o",), "pixels"),
 )
