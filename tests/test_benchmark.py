@@ -2,6 +2,7 @@
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import pytest
@@ -495,6 +496,30 @@ def test_a_pixel_cell_keeps_its_encoders_config_and_pretraining_data_beside_its_
     assert record["config"]["reconstruction_weight"] == 1.0 and record["config"]["camera_rig"] == "workspace"
     assert record["pretraining_data"]["source"] == "lerobot_o2o/reach_non_expert_200"
     assert not (collect(state, tmp_path / "cells" / "state") / ENCODER_RECORD).exists()
+
+
+def test_a_run_made_in_another_checkout_is_collected_with_its_encoder_and_a_lost_encoder_is_refused(
+    tmp_path, monkeypatch
+):
+    # a run's relative encoder_path is relative to the checkout it ran in (a pinned worktree, say),
+    # not to where its results are collected from
+    from lerobot_o2o.bench.cells import ENCODER_RECORD, collect
+
+    checkout = tmp_path / "worktree"
+    encoder = checkout / "outputs" / "encoders" / "e"
+    encoder.mkdir(parents=True)
+    (encoder / "config.json").write_text(json.dumps({"camera_rig": "workspace_unmarked"}))
+    run = checkout / "outputs" / "benchmark" / "reach" / "cell" / "seed0"
+    run.mkdir(parents=True)
+    (run / "train_config.json").write_text(json.dumps({"policy": {"encoder_path": "outputs/encoders/e"}}))
+    monkeypatch.chdir(tmp_path)
+    record = json.loads((collect(run, tmp_path / "results" / "a") / ENCODER_RECORD).read_text())
+    assert record["config"]["camera_rig"] == "workspace_unmarked"
+    assert record["encoder_path"] == "outputs/encoders/e"
+    shutil.rmtree(encoder)
+    with pytest.raises(FileNotFoundError, match="outputs/encoders/e is not found"):
+        collect(run, tmp_path / "results" / "b")
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["a"]  # nothing half-written
 
 
 def test_table_one_shows_this_packages_pixel_recipes_beside_the_papers_methods_and_no_other_trial(tmp_path):

@@ -182,13 +182,13 @@ def _run_locked(
 
 def collect(run_dir: Path, dest: Path) -> Path:
     """Copy a run's light results (no checkpoint, no policy weights) to ``dest``, atomically."""
+    encoder = encoder_record(run_dir)  # first: a missing encoder leaves nothing half-written
     tmp = partial_path(dest)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     for name in RESULT_FILES:
         if (run_dir / name).exists():
             shutil.copy2(run_dir / name, tmp / name)
-    encoder = encoder_record(run_dir)
     if encoder is not None:
         write_json(tmp / ENCODER_RECORD, encoder)
     replace_dir(tmp, dest)
@@ -202,16 +202,26 @@ def encoder_record(run_dir: Path) -> dict[str, Any] | None:
     """A pixel cell's encoder as pretrained: its config (objectives and their weights, cameras, rig) and the
     data it saw, so a reader can check which labels it used; None for a run without an encoder."""
     config_file = run_dir / "train_config.json"
-    path = (
-        json.loads(config_file.read_text()).get("policy", {}).get("encoder_path")
-        if config_file.exists()
-        else None
-    )
-    if not path or not (Path(path) / "config.json").exists():
+    config = json.loads(config_file.read_text()) if config_file.exists() else {}
+    path = config.get("policy", {}).get("encoder_path")
+    if not path:
         return None
-    metrics = Path(path) / "metrics.json"
+    folder = _encoder_folder(Path(path), run_dir.absolute())
+    if folder is None:
+        raise FileNotFoundError(
+            f"{run_dir}: its encoder {path} is not found from {Path.cwd()} nor from the folders above the run; "
+            "collect from the checkout the run ran in"
+        )
+    metrics = folder / "metrics.json"
     return {
         "encoder_path": path,
-        "config": json.loads((Path(path) / "config.json").read_text()),
+        "config": json.loads((folder / "config.json").read_text()),
         "pretraining_data": json.loads(metrics.read_text()).get("data", {}) if metrics.exists() else {},
     }
+
+
+def _encoder_folder(path: Path, run_dir: Path) -> Path | None:
+    """A run's relative ``encoder_path`` is relative to the checkout it ran in, which holds its output dir
+    (``outputs/...``): look there too, so a run made in another worktree is collected from this one."""
+    bases = [Path.cwd(), *run_dir.parents] if not path.is_absolute() else [Path("/")]
+    return next((base / path for base in bases if (base / path / "config.json").exists()), None)
