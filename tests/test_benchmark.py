@@ -224,8 +224,9 @@ def test_a_trial_limited_to_one_task_refuses_another(tmp_path, monkeypatch):
         "task": "pick_and_place",
         "docs": "d",
         "start": "recipe",
+        "overrides": {"updates_per_step": 2},
     }
-    (tmp_path / "one_task_trial.json").write_text(json.dumps({**spec, "overrides": {"updates_per_step": 2}}))
+    (tmp_path / "one_task_trial.json").write_text(json.dumps(spec))
     monkeypatch.setattr(cells, "TRIALS", tmp_path)
     with pytest.raises(ValueError, match="runs on pick_and_place only: use task='pick_and_place'"):
         compose("reach", "one_task_trial", "pixels")

@@ -223,5 +223,5 @@ def encoder_record(run_dir: Path) -> dict[str, Any] | None:
 def _encoder_folder(path: Path, run_dir: Path) -> Path | None:
     """A run's relative ``encoder_path`` is relative to the checkout it ran in, which holds its output dir
     (``outputs/...``): look there too, so a run made in another worktree is collected from this one."""
-    bases = [Path.cwd(), *run_dir.parents] if not path.is_absolute() else [Path("/")]
-    return next((base / path for base in bases if (base / path / "config.json").exists()), None)
+    candidates = [path] if path.is_absolute() else [base / path for base in (Path.cwd(), *run_dir.parents)]
+    return next((folder for folder in candidates if (folder / "config.json").exists()), None)
