@@ -508,6 +508,7 @@ def test_cli_feeds_the_datasets_columns_to_the_auxiliaries(dataset_root, tmp_pat
         (["--curl.cameras=[global,top]"], "invalid cameras ['global', 'top']"),
         (["--push_to_hub=true"], "--push_to_hub=true needs the model repo"),
         (["--curl.batch_size=64"], "24 frames, fewer than batch_size=64"),
+        (["--curl.scene_block_weight=1"], "the dataset has 2 episodes: use one with >= 5"),
         (["--push_to_hub=true", "--repo_id=no-namespace"], "invalid --repo_id='no-namespace'"),
     ],
 )
@@ -674,5 +675,5 @@ def test_the_reconstruction_auxiliary_targets_the_pooled_global_view_and_learns_
     result = pretrain(config, stacked, progress=False, log_every=10)
     mse = [row["reconstruction_mse"] for row in result.history]
     assert mse[-1] < 0.8 * mse[0]
-    with pytest.raises(ValueError, match="reconstructs the global view"):
+    with pytest.raises(ValueError, match=r"reconstruction_weight=1\.0 reads the global view"):
         CurlConfig(cameras=["wrist", "goal"], reconstruction_weight=1.0)

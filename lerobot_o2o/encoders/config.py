@@ -98,6 +98,12 @@ class CurlConfig:
     # encoders/hindsight.py) and that minus the gripper, over the frames of episodes with a grasp (in the
     # shipped PickAndPlace demos within 0.6 cm of the true block on average). Push has no grasp. 0: off.
     hindsight_block_weight: float = 0.0
+    # Weight of a label-free auxiliary for the block from the frames alone: a linear head predicts where the
+    # block rests in the global view, found as the first frame of its episode minus the median first frame
+    # (the robot starts every episode in one pose), on the frames before the gripper reaches it
+    # (encoders/scene.py; standardised; MSE over those frames). Crops shift the block in the image, so use it
+    # with max_shift 0. Needs 'global' and episodes that start with the block in view. 0: off.
+    scene_block_weight: float = 0.0
     seed: int = 0  # seeds the initial weights, the batch sampling and the crops
 
     def __post_init__(self):
@@ -127,17 +133,19 @@ class CurlConfig:
             raise ValueError(f"batch_size={self.batch_size}: InfoNCE needs >= 2 frames per batch (negatives)")
         if self.updates < 0:
             raise ValueError(f"updates={self.updates} must be >= 0")
-        if self.reconstruction_weight and "global" not in self.cameras:
-            raise ValueError(
-                f"reconstruction_weight={self.reconstruction_weight} reconstructs the global view, which "
-                f"cameras={self.cameras} lacks: add 'global' or use reconstruction_weight=0"
-            )
+        for name in ("reconstruction_weight", "scene_block_weight"):
+            if getattr(self, name) and "global" not in self.cameras:
+                raise ValueError(
+                    f"{name}={getattr(self, name)} reads the global view, which cameras={self.cameras} "
+                    f"lacks: add 'global' or use {name}=0"
+                )
         for name in (
             "action_weight",
             "environment_state_weight",
             "reconstruction_weight",
             "hindsight_goal_weight",
             "hindsight_block_weight",
+            "scene_block_weight",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 0 (0: plain CURL)")

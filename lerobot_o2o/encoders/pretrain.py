@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -34,6 +35,7 @@ from lerobot_o2o.encoders.augment import random_crop
 from lerobot_o2o.encoders.checkpoint import save_encoder
 from lerobot_o2o.encoders.config import CurlConfig
 from lerobot_o2o.encoders.model import CurlModel
+from lerobot_o2o.encoders.scene import MIN_EPISODES, scene_blocks
 from lerobot_o2o.errors import ConfigError, OutputExistsError
 from lerobot_o2o.utils.io import partial_path, replace_dir
 
@@ -87,6 +89,7 @@ def pretrain(
     environment_state: torch.Tensor | None = None,
     hindsight_goal: torch.Tensor | None = None,
     hindsight_block: torch.Tensor | None = None,
+    episode_index: np.ndarray | None = None,
 ) -> PretrainResult:
     """Train a :class:`CurlModel` on ``frames`` = uint8 ``(N, 3V, image_size, image_size)`` (stacked views).
 
@@ -94,7 +97,8 @@ def pretrain(
     ``environment_state`` ``(N, S)``: each frame's simulator state, for ``config.environment_state_weight``;
     ``hindsight_goal`` / ``hindsight_block`` ``(N, D)``: each frame's hindsight goal / block (encoders/
     hindsight.py; NaN rows: no label), for ``config.hindsight_goal_weight`` / ``hindsight_block_weight`` (each
-    required when its weight is > 0, unused otherwise).
+    required when its weight is > 0, unused otherwise); ``episode_index`` ``(N,)``: each frame's episode, for
+    ``config.scene_block_weight`` (encoders/scene.py finds the block in each episode's global view).
 
     ``on_log(update, model)`` is called after each log (e.g. to probe the encoder along the way); the model is
     in train mode and must be left unchanged.
@@ -127,6 +131,9 @@ def pretrain(
         "reconstruction": global_view_targets(frames, config) if config.reconstruction_weight else None,
         "hindsight_goal": hindsight_goal,
         "hindsight_block": hindsight_block,
+        "scene_block": scene_block_targets(frames, episode_index, config)
+        if config.scene_block_weight
+        else None,
     }
     auxiliaries = [
         aux
@@ -227,11 +234,16 @@ _AUXILIARY_TARGETS = {
     "reconstruction": ("the global view", True),
     "hindsight_goal": ("observation.state' and 'next.reward", True),
     "hindsight_block": ("observation.state' and 'action", True),
+    "scene_block": ("episode_index", True),
 }
 
 
 # Why a hindsight auxiliary can find no label at all.
-_NO_LABEL = {"hindsight_goal": "no episode succeeds", "hindsight_block": "no episode grasps the block"}
+_NO_LABEL = {
+    "hindsight_goal": "no episode succeeds",
+    "hindsight_block": "no episode grasps the block",
+    "scene_block": "no episode starts with the block in the global view",
+}
 
 
 def global_view_targets(frames: torch.Tensor, config: CurlConfig) -> torch.Tensor:
@@ -244,6 +256,25 @@ def global_view_targets(frames: torch.Tensor, config: CurlConfig) -> torch.Tenso
         for chunk in frames.split(512)  # bounded peak memory on large datasets
     ]
     return torch.cat(pooled)
+
+
+def scene_block_targets(
+    frames: torch.Tensor, episode_index: np.ndarray | None, config: CurlConfig
+) -> torch.Tensor | None:
+    """``config.scene_block_weight``'s targets: where the block rests in each frame's global view
+    (encoders/scene.py), NaN rows where it is not seen resting; None without ``episode_index``."""
+    if episode_index is None:
+        return None
+    episodes = len(np.unique(episode_index))
+    if episodes < MIN_EPISODES:
+        raise ConfigError(
+            f"scene_block_weight={config.scene_block_weight} finds the block against the median of the episodes' "
+            f"first global views, and the dataset has {episodes} episodes: use one with >= {MIN_EPISODES}, or "
+            "--curl.scene_block_weight=0"
+        )
+    start = 3 * config.cameras.index("global")
+    view = frames[:, start : start + 3].cpu().numpy()
+    return torch.from_numpy(scene_blocks(view, np.asarray(episode_index)))
 
 
 def _auxiliary(
@@ -369,6 +400,12 @@ def model_card(result: PretrainResult, data: dict[str, Any]) -> str:
             "- auxiliary, label-free: a linear head predicted where the gripper's grasp puts the block at each "
             "frame (from observation.state and action), and that minus the gripper (standardised; MSE, weight "
             f"{cfg.hindsight_block_weight}; final MSE {final['hindsight_block_mse']:.4f})\n"
+        )
+    if "scene_block_mse" in final:
+        auxiliary += (
+            "- auxiliary, label-free: a linear head predicted where the block rests in the global view, its "
+            "episode's first frame minus the median first frame, on the frames before the gripper reaches it "
+            f"(standardised; MSE, weight {cfg.scene_block_weight}; final MSE {final['scene_block_mse']:.4f})\n"
         )
     if "environment_state_mse" in final:
         auxiliary += (

@@ -91,11 +91,21 @@ def _run(cfg: PretrainConfig) -> Path:
     from lerobot_o2o.encoders.dataset import load_frames
     from lerobot_o2o.encoders.hindsight import hindsight_blocks, hindsight_goals
     from lerobot_o2o.encoders.pretrain import check_output_dir, pretrain, write_output
+    from lerobot_o2o.envs.cameras import check_rig
 
     check_output_dir(Path(cfg.output_dir), cfg.overwrite)  # before loading anything
     dataset = open_dataset(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.revision)
     cfg.curl.camera_rig = dataset_camera_rig(dataset)  # what the frames show; the trainer checks it
     curl = cfg.curl
+    if curl.scene_block_weight and curl.camera_rig is not None:
+        rig = check_rig(curl.camera_rig)
+        if rig.goal_sphere_radius or rig.goal_disc_radius:
+            raise ConfigError(
+                f"scene_block_weight={curl.scene_block_weight} finds the block as what differs between the "
+                f"episodes' first global views, and dataset {dataset.repo_id!r} was rendered with the "
+                f"{rig.name!r} rig, whose goal marker differs too: record it with --camera_rig=workspace_unmarked, "
+                "or use --curl.scene_block_weight=0"
+            )
     labels = {  # the columns the label terms read: checked for non-finite values before any work
         "observation.state": curl.hindsight_goal_weight or curl.hindsight_block_weight,
         "observation.environment_state": curl.environment_state_weight,
@@ -120,6 +130,7 @@ def _run(cfg: PretrainConfig) -> Path:
         environment_state=env_state,
         hindsight_goal=goals,
         hindsight_block=blocks,
+        episode_index=frames.episode_index,
     )
     data = {
         "source": frames.source,
