@@ -47,6 +47,11 @@ class Rig:
     goal_sphere_radius: float  # the stock goal marker (a red sphere at the goal); stock 0.02 m; 0: hidden
     goal_disc_radius: float  # 0: none; else a flat disc of this radius on the table under the goal
 
+    @property
+    def draws_goal(self) -> bool:
+        """Whether the views show the goal through a marker (sphere or disc) in the scene."""
+        return bool(self.goal_sphere_radius or self.goal_disc_radius)
+
 
 RIGS: dict[str, Rig] = {
     # The first rig, which every pixel result before `workspace` was measured with (docs/cameras_*.png): the
@@ -75,7 +80,7 @@ def check_views_hide_goal(cameras: list[str], rig_name: str) -> None:
     recorded goal would contradict the relabelled one, so they are refused."""
     rig = check_rig(rig_name)
     shown = ["the goal camera (aimed at the recorded goal)"] if "goal" in cameras else []
-    if rig.goal_sphere_radius or rig.goal_disc_radius:
+    if rig.draws_goal:
         shown.append(f"the {rig.name!r} rig's goal marker")
     if shown:
         raise ConfigError(
@@ -89,7 +94,7 @@ def check_views_show_goal(cameras: list[str], rig_name: str) -> None:
     """Rendered hindsight (rendered_hindsight) relabels a goal the policy sees in its views: some view must
     show it (the goal camera, or a rig that draws the marker)."""
     rig = check_rig(rig_name)
-    if not cameras or not ("goal" in cameras or rig.goal_sphere_radius or rig.goal_disc_radius):
+    if not cameras or not ("goal" in cameras or rig.draws_goal):
         raise ConfigError(
             f"rendered_hindsight relabels the goal the views show, but the policy reads "
             f"{list(cameras) or 'no camera'} on the {rig.name!r} rig, which draws no goal: use a rig that "

@@ -99,7 +99,7 @@ def _run(cfg: PretrainConfig) -> Path:
     curl = cfg.curl
     if curl.scene_block_weight and curl.camera_rig is not None:
         rig = check_rig(curl.camera_rig)
-        if rig.goal_sphere_radius or rig.goal_disc_radius:
+        if rig.draws_goal:
             raise ConfigError(
                 f"scene_block_weight={curl.scene_block_weight} finds the block as what differs between the "
                 f"episodes' first global views, and dataset {dataset.repo_id!r} was rendered with the "
