@@ -33,13 +33,12 @@ def scene_blocks(view: np.ndarray, episode_index: np.ndarray) -> np.ndarray:
     episode_index = np.asarray(episode_index).reshape(len(view))
     if view.ndim != 4 or view.shape[1] != 3:
         raise ValueError(f"expected frames shaped (N, 3, H, W), found {view.shape}")
-    episodes = np.unique(episode_index)
+    episodes, starts = np.unique(episode_index, return_index=True)  # an episode's first frame is its start
     if len(episodes) < MIN_EPISODES:
         raise ValueError(
             f"the scene without the block is the median of the episodes' first frames: {len(episodes)} "
             f"episodes are too few, use >= {MIN_EPISODES}"
         )
-    starts = np.array([np.flatnonzero(episode_index == e)[0] for e in episodes])
     first = view[starts].astype(np.float32) / 255.0
     empty = np.median(first, axis=0)
     height, width = view.shape[-2:]
@@ -55,7 +54,7 @@ def scene_blocks(view: np.ndarray, episode_index: np.ndarray) -> np.ndarray:
         r, c = np.flatnonzero(blob.any(1)), np.flatnonzero(blob.any(0))
         window = (slice(max(r[0] - 1, 0), r[-1] + 2), slice(max(c[0] - 1, 0), c[-1] + 2))
         frames = np.flatnonzero(episode_index == episode)
-        patch = view[frames][:, :, window[0], window[1]].astype(np.float32) / 255.0
+        patch = view[frames, :, window[0], window[1]].astype(np.float32) / 255.0  # only the window is copied
         change = np.abs(patch - start[:, window[0], window[1]]).mean((1, 2, 3))
         labels[frames[change < UNCHANGED]] = centroid
     return labels
