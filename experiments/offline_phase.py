@@ -3,14 +3,13 @@ its end, in docs/experiments/push-scene-block.md.
 
 A method's config (benchmarks/run_cell.py's composition) with ``online_steps`` 0 and ``--encoder_path``
 in place of its encoder: the offline TD3+BC phase on the demos, then its 20 evaluation episodes; the
-end-of-offline row of ``eval.csv`` is printed and added to ``--out`` under ``<task>/<method>/<name>/seed<N>``.
+end-of-offline evaluation is printed and added to ``--out`` under ``<task>/<method>/<name>/seed<N>``.
 
     python experiments/offline_phase.py --task push --method o2o_demo_rl_goal_vector_64px_utd2 \
       --encoder_path outputs/encoders/push_expert_64_unmarked_scene --name scene --seed 0
 """
 
 import argparse
-import csv
 import json
 import shutil
 from pathlib import Path
@@ -30,23 +29,25 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "offline_phase.json"))
     args = parser.parse_args()
 
-    import draccus
-
-    from lerobot_o2o.bench.cells import compose
-    from lerobot_o2o.rl.trainer import TrainConfig, train
+    from lerobot_o2o.bench.cells import cell_name, run_cell
+    from lerobot_o2o.bench.metrics import read_eval_log
     from lerobot_o2o.utils.io import write_json
 
     key = f"{args.task}/{args.method}/{args.name}/seed{args.seed}"
-    run_dir = Path(args.work_dir) / key
+    runs = Path(args.work_dir) / args.name  # one folder per encoder: the cell's own layout inside it
+    run_dir = runs / args.task / cell_name(args.method, "pixels") / f"seed{args.seed}"
     shutil.rmtree(run_dir, ignore_errors=True)  # a fresh offline phase each time: nothing to resume
-    config = compose(args.task, args.method, "pixels")
-    config.update(seed=args.seed, online_steps=0, output_dir=str(run_dir))
-    config["policy"]["encoder_path"] = args.encoder_path
-    config_path = run_dir.parent / f"seed{args.seed}.config.json"
-    write_json(config_path, config)
-    train(draccus.parse(TrainConfig, args=[f"--config_path={config_path}"]))
-    with open(run_dir / "eval.csv") as f:
-        row = list(csv.DictReader(f))[-1]
+    run_cell(
+        args.task,
+        args.method,
+        args.seed,
+        obs="pixels",
+        online_steps=0,
+        runs_root=runs,
+        results_root=runs / "results",
+        extra_args=[f"--policy.encoder_path={args.encoder_path}"],
+    )
+    row = read_eval_log(run_dir / "eval.jsonl")[-1]
     result = {k: float(row[k]) for k in KEPT} | {"encoder_path": args.encoder_path}
     out = Path(args.out)
     results = json.loads(out.read_text()) if out.exists() else {}

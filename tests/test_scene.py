@@ -109,9 +109,8 @@ def test_pretraining_refuses_a_rig_that_draws_the_goal(tmp_path, capsys):
 
     from lerobot_o2o.scripts import pretrain as pretrain_cli
 
-    shipped = (
-        Path(__file__).resolve().parents[1] / "datasets" / "push_expert"
-    )  # the 'workspace' rig: a goal disc
+    # The shipped demos are rendered with the 'workspace' rig, which draws a goal disc.
+    shipped = Path(__file__).resolve().parents[1] / "datasets" / "push_expert"
     args = [f"--dataset.root={shipped}", f"--output_dir={tmp_path / 'out'}", "--curl.scene_block_weight=1"]
     with pytest.raises(SystemExit) as exit_info:
         pretrain_cli.main(args)
